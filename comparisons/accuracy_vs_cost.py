@@ -26,6 +26,7 @@ import time
 
 import numpy as np
 
+import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
 import drumsim
 
 #: backend -> knob -> values tried (the default among them)

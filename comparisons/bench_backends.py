@@ -2,19 +2,24 @@
 
 The `rolling` drum (Fr = 0.005, 35 % fill of 6 mm media), scaled so that it holds N balls
 (R = 0.1 m sqrt(N / 318)). Each backend settles its own bed for ``--settle`` simulated seconds
-(not timed), then advances a timed span. "raw pymunk" is a script-level loop over the same space
-settings (shapes, masses, dt, iterations, slop, bias, spatial hash, solver) started from the
-adapter's settled bed: it steps the space and nothing else, so the gap between the two pymunk rows
-is what the adapter costs (chamber pose, rolling torques, the bulk arbiter read and its reduction,
-impact records). The raw loop has no rolling resistance, so the row "no rolling" runs the scene
-without it: the same physics as the raw loop, the cost of the adapter alone.
+(not timed), then advances a timed span.
 
-Times are this process's CPU seconds (``time.process_time``), best of 3 repeats: the machine is
-shared, and CPU time of a single-threaded run is its wall-clock time on an idle machine.
+"raw pymunk" is a script-level loop over a copy of the adapter's settled space (shapes, masses,
+dt, iterations, slop, bias, spatial hash, solver): it steps the space and nothing else. Raw
+pymunk has no rolling resistance, so the adapter it is measured against runs the scene without
+it: the same physics, and the gap is what the adapter costs (chamber motion, the bulk reads, the
+momentum balance, impact records). The row with rolling resistance is the bundled scene; its
+extra cost over the row without is the price of that effect (a torque written to every ball
+every step, and every arbiter's impulse read), which raw pymunk would pay too to have it.
+
+Timing: this process's CPU seconds (``time.process_time``). The machine is shared and its speed
+drifts by tens of per cent within a minute, so the three pymunk runs take turns in ``--chunks``
+short chunks and each is timed over the sum of its chunks: the ratios between them are measured
+under the same conditions.
 
     python comparisons/bench_backends.py            # N = 500, 2000, 8000
     python comparisons/bench_backends.py --quick    # N = 200, 500
-    python comparisons/bench_backends.py --plot bench.png
+    python comparisons/bench_backends.py --plot comparisons/bench_backends.png
 """
 from __future__ import annotations
 
@@ -23,16 +28,14 @@ import math
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drumsim.backends import get_backend  # noqa: E402
-from drumsim.initial import initial_balls  # noqa: E402
-from drumsim.motion import Motion, Rotation  # noqa: E402
-from drumsim.scene import load_scene  # noqa: E402
+import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
+from drumsim.backends import get_backend
+from drumsim.initial import initial_balls
+from drumsim.motion import Motion, Rotation
+from drumsim.scene import load_scene
 
 
 def drum_with(n: int):
@@ -45,17 +48,11 @@ def drum_with(n: int):
                    species=(replace(base.species[0], fill=None, count=n),))
 
 
-REPEATS = 3  # best of: the machine is shared, the fastest of a few repeats is the least disturbed
-
-
-def timed(backend, span: float, repeats: int = REPEATS) -> tuple[float, int]:
-    """CPU seconds and steps to advance ``span`` simulated seconds (best of ``repeats``)."""
-    best = (math.inf, 0)
-    for _ in range(repeats):
-        steps0, t0 = backend.steps, time.process_time()
-        backend.advance(backend.time + span)
-        best = min(best, (time.process_time() - t0, backend.steps - steps0))
-    return best
+def timed(backend, span: float) -> tuple[float, int]:
+    """CPU seconds and steps to advance ``span`` simulated seconds."""
+    steps0, t0 = backend.steps, time.process_time()
+    backend.advance(backend.time + span)
+    return time.process_time() - t0, backend.steps - steps0
 
 
 def raw_copy(adapter):
@@ -92,48 +89,45 @@ def raw_copy(adapter):
     return space, m["pymunk_dt"]
 
 
-def timed_pair(adapter, span: float) -> tuple[tuple[float, int], tuple[float, int]]:
-    """(CPU s, steps) of the adapter and of raw pymunk over the same span from the same bed:
-    each repeat copies the bed, times the adapter, then times the copy over as many steps; the
-    best repeat of each is kept."""
-    best_adapter, best_raw = (math.inf, 0), (math.inf, 0)
-    for _ in range(REPEATS):
-        space, h = raw_copy(adapter)
-        wall, steps = timed(adapter, span, repeats=1)
-        best_adapter = min(best_adapter, (wall, steps))
-        n = steps * adapter.meta()["substeps"]
-        t0 = time.process_time()
-        for _ in range(n):
-            space.step(h)
-        best_raw = min(best_raw, (time.process_time() - t0, steps))
-    return best_adapter, best_raw
+def settled(cls, scene, balls, settle: float):
+    sim = cls(scene, balls)
+    sim.settle(settle)
+    sim.advance(sim.dt)  # compile / warm up outside the timing
+    return sim
 
 
-def bench(sizes, settle: float, spans: dict[str, float]) -> list[dict]:
+def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[dict]:
     rows = []
     for n in sizes:
         scene = replace(drum_with(n), initial=replace(load_scene("rolling").initial, settle_time=settle))
         balls = initial_balls(scene, 0)
-        for name in ("hertz", "pymunk"):
-            cls = get_backend(name)
-            sim = cls(scene, balls)
-            sim.settle(settle)
-            sim.advance(sim.dt)  # compile / warm up outside the timing
-            if name == "hertz":
-                wall, steps = timed(sim, spans[name])
-                rows.append(dict(backend="hertz", n=n, dt=sim.dt, steps=steps, wall=wall))
-            else:
-                (wall, steps), (raw_wall, raw_steps) = timed_pair(sim, spans[name])
-                rows.append(dict(backend="pymunk (drumsim)", n=n, dt=sim.dt, steps=steps, wall=wall))
-                # the same physics as the raw loop: the scene without the rolling torque
-                bare = cls(replace(scene, effects=tuple(e for e in scene.effects if e != "rolling")), balls)
-                bare.settle(settle)
-                bare.advance(bare.dt)
-                (wall, steps), (raw2_wall, raw2_steps) = timed_pair(bare, spans[name])
-                rows.append(dict(backend="pymunk (drumsim, no rolling)", n=n, dt=bare.dt, steps=steps, wall=wall,
-                                 raw=(raw2_wall, raw2_steps)))
-                rows.append(dict(backend="pymunk (raw)", n=n, dt=sim.dt, steps=raw_steps, wall=raw_wall))
-            print(f"  N = {n}: {rows[-1]['backend']} done", file=sys.stderr)
+        hertz = settled(get_backend("hertz"), scene, balls, settle)
+        wall, steps = timed(hertz, spans["hertz"])
+        rows.append(dict(backend="hertz", n=n, dt=hertz.dt, steps=steps, wall=wall))
+        del hertz
+        cls = get_backend("pymunk")
+        rolling = settled(cls, scene, balls, settle)
+        bare = settled(cls, replace(scene, effects=tuple(e for e in scene.effects if e != "rolling")), balls, settle)
+        space, h = raw_copy(bare)
+        sub = bare.meta()["substeps"]
+        acc = {"rolling": [0.0, 0], "bare": [0.0, 0], "raw": [0.0, 0]}
+        for _ in range(chunks):  # take turns, so that all three see the same machine
+            for name, sim in (("bare", bare), ("rolling", rolling)):
+                wall, steps = timed(sim, spans["pymunk"] / chunks)
+                acc[name][0] += wall
+                acc[name][1] += steps
+            steps = acc["bare"][1] - acc["raw"][1]  # as many as the adapter without rolling took
+            t0 = time.process_time()
+            for _ in range(steps * sub):
+                space.step(h)
+            acc["raw"][0] += time.process_time() - t0
+            acc["raw"][1] += steps
+        rows.append(dict(backend="pymunk (drumsim)", n=n, dt=rolling.dt, steps=acc["rolling"][1],
+                         wall=acc["rolling"][0]))
+        rows.append(dict(backend="pymunk (drumsim, no rolling)", n=n, dt=bare.dt, steps=acc["bare"][1],
+                         wall=acc["bare"][0]))
+        rows.append(dict(backend="pymunk (raw)", n=n, dt=bare.dt, steps=acc["raw"][1], wall=acc["raw"][0]))
+        print(f"  N = {n} done", file=sys.stderr)
     for row in rows:
         row["particle_steps_per_s"] = row["n"] * row["steps"] / row["wall"]
         row["sim_s_per_wall_s"] = row["steps"] * row["dt"] / row["wall"]
@@ -141,18 +135,18 @@ def bench(sizes, settle: float, spans: dict[str, float]) -> list[dict]:
 
 
 def table(rows) -> str:
+    """The rows, with the cost per step of each pymunk row over raw pymunk's."""
     out = [f"{'backend':<29} {'N':>6} {'dt [s]':>10} {'steps':>7} {'CPU [s]':>9} {'particle-steps/s':>17} "
-           f"{'sim s / CPU s':>15} {'adapter overhead':>17}"]
+           f"{'sim s / CPU s':>15} {'over raw pymunk':>16}"]
     raw = {r["n"]: r for r in rows if r["backend"] == "pymunk (raw)"}
     for r in rows:
         over = ""
-        if r["backend"] == "pymunk (drumsim)" and r["n"] in raw:
+        if r["backend"].startswith("pymunk (drumsim") and r["n"] in raw:
             over = f"{(raw[r['n']]['particle_steps_per_s'] / r['particle_steps_per_s'] - 1) * 100:+.0f} %"
-        if "raw" in r:  # against its own raw copy, timed over the same spans
-            raw_rate = r["n"] * r["raw"][1] / r["raw"][0]
-            over = f"{(raw_rate / r['particle_steps_per_s'] - 1) * 100:+.0f} %"
         out.append(f"{r['backend']:<29} {r['n']:>6} {r['dt']:>10.3g} {r['steps']:>7} {r['wall']:>9.2f} "
-                   f"{r['particle_steps_per_s']:>17.3g} {r['sim_s_per_wall_s']:>15.3g} {over:>17}")
+                   f"{r['particle_steps_per_s']:>17.3g} {r['sim_s_per_wall_s']:>15.3g} {over:>16}")
+    out.append("over raw pymunk: the adapter's cost per step; 'no rolling' is the same physics as raw pymunk "
+               "(the adapter's own overhead), the bundled scene adds rolling resistance")
     return "\n".join(out)
 
 
@@ -162,17 +156,25 @@ def plot(rows, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for name in dict.fromkeys(r["backend"] for r in rows):
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    colour = {name: f"C{k}" for k, name in enumerate(dict.fromkeys(r["backend"] for r in rows))}
+    for name in colour:
         sel = [r for r in rows if r["backend"] == name]
         n = [r["n"] for r in sel]
-        axes[0].loglog(n, [r["particle_steps_per_s"] for r in sel], "o-", label=name)
-        axes[1].loglog(n, [r["sim_s_per_wall_s"] for r in sel], "o-", label=name)
+        axes[0].loglog(n, [r["particle_steps_per_s"] for r in sel], "o-", color=colour[name], label=name)
+        axes[1].loglog(n, [r["sim_s_per_wall_s"] for r in sel], "o-", color=colour[name], label=name)
+    raw = {r["n"]: r["particle_steps_per_s"] for r in rows if r["backend"] == "pymunk (raw)"}
+    for name in ("pymunk (drumsim, no rolling)", "pymunk (drumsim)"):
+        sel = [r for r in rows if r["backend"] == name and r["n"] in raw]
+        axes[2].semilogx([r["n"] for r in sel], [100 * (raw[r["n"]] / r["particle_steps_per_s"] - 1) for r in sel],
+                         "o-", color=colour.get(name), label=name)
+    axes[2].axhline(20, color="k", ls="--", lw=1, label="limit for the same physics (20 %)")
     axes[0].set(xlabel="balls N", ylabel="particle-steps / s", title="throughput")
     axes[1].set(xlabel="balls N", ylabel="simulated s / CPU s", title="speed")
+    axes[2].set(xlabel="balls N", ylabel="% over raw pymunk", title="adapter cost per step", ylim=(0, None))
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize=8)
     fig.suptitle("rolling drum (Fr = 0.005, 35 % fill), scaled to N balls")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -185,10 +187,11 @@ def main(argv=None) -> None:
     ap.add_argument("--settle", type=float, default=0.1, help="simulated seconds of settling, not timed")
     ap.add_argument("--span-pymunk", type=float, default=0.03, help="timed simulated seconds for pymunk")
     ap.add_argument("--span-hertz", type=float, default=0.002, help="timed simulated seconds for hertz")
+    ap.add_argument("--chunks", type=int, default=12, help="turns the pymunk runs take over their span")
     ap.add_argument("--plot", help="write a plot to this file (.png)")
     args = ap.parse_args(argv)
     sizes = args.sizes or ([200, 500] if args.quick else [500, 2000, 8000])
-    rows = bench(sizes, args.settle, {"pymunk": args.span_pymunk, "hertz": args.span_hertz})
+    rows = bench(sizes, args.settle, {"pymunk": args.span_pymunk, "hertz": args.span_hertz}, args.chunks)
     print(table(rows))
     if args.plot:
         plot(rows, args.plot)

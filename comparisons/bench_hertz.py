@@ -17,6 +17,7 @@ import dataclasses
 import math
 import time
 
+import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
 import drumsim
 from drumsim.backends.hertz import HertzBackend
 from drumsim.initial import initial_balls

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
 import drumsim
 from drumsim.result import Result
 

@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
+
 SCENES = ("rolling", "cascading", "cataracting", "centrifuging", "hexagonal_barrel", "oscillating")
 #: simulated seconds per run when --duration is not given
 DURATIONS = {"rolling": 2.0, "centrifuging": 2.0}

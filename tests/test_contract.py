@@ -15,7 +15,7 @@ import pytest
 import drumsim
 from drumsim.backends import check_scene, get_backend
 from drumsim.errors import BackendError, TimeStepError
-from drumsim.geometry import to_body_frame
+from drumsim.geometry import WALL, to_body_frame
 from drumsim.initial import initial_balls, scene_geometry
 from drumsim.motion import Motion
 from drumsim.scene import Ball, InitialState, RadiusDistribution, Species, bundled_scenes, load_scene
@@ -159,6 +159,29 @@ def test_ball_rests_on_the_drum_floor(backend):
     assert abs(y[-1] - (-R + radius)) <= tol
     assert abs(r.positions[-1, 0, 0]) <= tol
     assert np.hypot(*r.velocities[-1, 0]) < 1e-3  # at rest after 0.3 s of damped bounces
+
+
+def test_a_ball_sliding_on_the_drum_wall_makes_no_impacts(backend):
+    """A frictionless ball released 10 degrees up the wall of a drum at rest slides to and fro
+    across the bottom, pressed on by its weight: after it first touches, it makes no impact on
+    the drum's circle. Allowed: contact records slower than 1 % of its top speed. pymunk's wall is
+    ~130 segments, and the ball hops over each joint, a kink of 2 pi / n = 2.8 deg, within its slop;
+    the records of those hops must measure the approach to the circle (< 0.6 % seen), not to the
+    facet (5 %) nor count each joint as a new touch."""
+    base = load_scene("rolling")
+    radius, R, start = 0.003, base.chamber.radius, math.radians(10.0)
+    lever = R - radius  # touching the wall
+    scene = replace(base, motion=Motion(), chamber=replace(base.chamber, lifters=()), effects=("gravity", "contact"),
+                    species=(Species("media", RadiusDistribution.fixed(radius), "plastic_media", count=0),),
+                    initial=InitialState(balls=(Ball("media", (lever * math.sin(start), -lever * math.cos(start))),)))
+    r = drumsim.run(scene, backend=backend, duration=1.0, frame_dt=0.01, progress=False)
+    polar = np.arctan2(r.positions[:, 0, 0], -r.positions[:, 0, 1])
+    assert polar.min() < -0.8 * start  # swung across the bottom (and back)
+    assert np.all(np.hypot(*r.positions[:, 0].T) > R - radius - 0.06 * radius)  # on the wall throughout
+    top_speed = math.sqrt(2 * abs(scene.gravity[1]) * lever * (1 - math.cos(start)))
+    imp = r.impacts
+    assert len(imp) >= 1 and imp.time[0] < 1e-3 and np.all(imp.kind == WALL)
+    assert np.all(imp.normal_speed[1:] < 0.01 * top_speed)
 
 
 @pytest.mark.parametrize("e", [0.3, 0.5, 0.9])

@@ -148,15 +148,55 @@ def _index(scene, name):
     return [m.name for m in scene.materials].index(name)
 
 
-def test_chamber_work_and_angular_impulse_agree_for_steady_rotation():
-    """At constant omega the chamber's work is -omega times the angular impulse of the balls on it:
-    two sums over the same impulses, done by different formulas."""
-    base = load_scene("cascading")
-    scene = replace(base, motion=Motion(rotation=Rotation(omega=2.0)), initial=replace(base.initial, settle_time=0.05))
-    r = drumsim.run(scene, backend="pymunk", duration=0.05, frame_dt=0.01, progress=False)
-    impulse = np.concatenate([[0.0], np.cumsum(r.chamber_torque[1:] * np.diff(r.times))])
-    np.testing.assert_allclose(r.chamber_work, -2.0 * impulse, rtol=1e-9, atol=1e-15)
-    assert r.chamber_work[-1] > 0  # the turning wall lifts the bed
+@pytest.mark.parametrize("name", ["cascading", "vibrating"])
+def test_chamber_work_from_the_momentum_balance_is_the_sum_over_contacts(name):
+    """The backend gets the chamber's work and angular impulse from the balls' momentum balance,
+    never reading an impulse. Summed instead over every arbiter, at the points where pymunk
+    applies each impulse, the same quantities are: J . (wall velocity) and (p - c) x J over the
+    ball-wall contacts, plus pymunk's internal couple of each ball-ball contact, which applies J
+    at a point on each ball, an overlap apart: (p_a - p_b) x J_a. Both routes agree to round-off
+    (rtol 1e-9); the internal couple is checked to be a small part (< 1e-3). A turning drum (work
+    by torque) and a shaken one (work by the wall's translation)."""
+    import pymunk.batch as batch
+
+    base = load_scene(name)
+    motion = Motion(rotation=Rotation(omega=2.0)) if name == "cascading" else base.motion
+    scene = replace(base, motion=motion, effects=("gravity", "contact", "friction"),
+                    initial=replace(base.initial, settle_time=0.05))
+    b = build(scene)
+    b.settle(0.05)
+    A = batch.ArbiterFields
+    fields = A.BODY_A_ID | A.BODY_B_ID | A.TOTAL_IMPULSE | A.POINT_A_1 | A.POINT_B_1
+    lay = batch.get_arbiter_layout(fields)
+    chamber = b.chamber.id
+    wall_work = wall_ang = internal_ang = internal_work = 0.0
+    w0, a0 = b._work, b._ang_impulse
+    for _ in range(150):
+        b.advance(b.time + b.dt)
+        buf = batch.Buffer()
+        batch.get_space_arbiters(b.space, fields, buf)
+        ints = np.frombuffer(buf.int_buf(), dtype=np.uint64).reshape(-1, lay.int_stride)
+        floats = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, lay.float_stride)
+        c = np.array(b.chamber.position)
+        v_c, om = np.array(b.chamber.velocity), b.chamber.angular_velocity
+        for row_i, row_f in zip(ints, floats):
+            id_a, id_b = int(row_i[lay[A.BODY_A_ID][0]]), int(row_i[lay[A.BODY_B_ID][0]])
+            j_a = row_f[lay[A.TOTAL_IMPULSE][0]:][:2]
+            p_a, p_b = row_f[lay[A.POINT_A_1][0]:][:2], row_f[lay[A.POINT_B_1][0]:][:2]
+            if chamber not in (id_a, id_b):  # the ball-ball couple, seen by the balance as external
+                d = p_a - p_b
+                couple = -(d[0] * j_a[1] - d[1] * j_a[0])  # on the chamber, as below
+                internal_ang += couple
+                internal_work -= om * couple
+                continue
+            j, p = (-j_a, p_b) if id_a == chamber else (j_a, p_a)  # on the ball, at its point
+            r = p - c
+            wall_work += j @ (v_c + om * np.array([-r[1], r[0]]))
+            wall_ang -= r[0] * j[1] - r[1] * j[0]
+    assert abs(wall_work) > 0 and abs(wall_ang) > 0
+    assert b._work - w0 == pytest.approx(wall_work + internal_work, rel=1e-9)
+    assert b._ang_impulse - a0 == pytest.approx(wall_ang + internal_ang, rel=1e-9)
+    assert abs(internal_ang) < 1e-3 * abs(wall_ang)
 
 
 def test_chamber_body_lands_on_the_analytic_pose():
@@ -206,3 +246,14 @@ def test_state_restores_a_free_ball_exactly():
     fa, fb = a.frame(), b.frame()
     assert fa.time == fb.time and np.array_equal(fa.positions, fb.positions)
     assert np.array_equal(fa.velocities, fb.velocities) and np.array_equal(fa.angles, fb.angles)
+
+
+def test_a_scene_without_contact_pays_for_no_contact_code():
+    """Gravity alone: no shapes, no arbiters to read, no kernel; the ball still flies its parabola."""
+    scene = replace(load_scene("free_flight"), effects=("gravity",))
+    b = build(scene)
+    assert b._kern is None and not b.space.shapes
+    r = drumsim.run(scene, backend="pymunk", progress=False)
+    assert len(r.impacts) == 0 and np.all(r.chamber_work == 0.0)
+    v0 = np.array(scene.initial.balls[0].velocity)
+    np.testing.assert_allclose(r.velocities[:, 0], v0 + np.outer(r.times, scene.gravity), atol=1e-9)

@@ -47,7 +47,7 @@ _GAMMA_CACHE: dict[float, float] = {}
 def _gamma(e: float) -> float:
     """Tsuji damping for restitution e, solved once per value (compiled integrator)."""
     if e not in _GAMMA_CACHE:
-        from .hertz_kernels import restitution_for_damping
+        from .compiled import restitution_for_damping
 
         _GAMMA_CACHE[e] = damping_for_restitution(e, restitution_for_damping)
     return _GAMMA_CACHE[e]

@@ -1,6 +1,7 @@
 """numba kernels of the Hertz backend: neighbour lists, contact forces, velocity-Verlet steps.
 
-The physics is not written here: the kernels call numba-compiled copies of the plain functions in
+The physics is not written here: the kernels call the numba-compiled copies (in
+:mod:`drumsim.backends.compiled`, shared with the pymunk backend) of the plain functions in
 :mod:`drumsim.effects` (Hertz, Mindlin, rolling) and :mod:`drumsim.geometry` (distances to flat,
 concave and convex surfaces). This module only arranges the loops.
 
@@ -19,45 +20,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from .. import geometry
-from ..effects import contact, friction, rolling
-
-_jit = njit(cache=True, fastmath=False)
-
-segment_distance = _jit(geometry.segment_distance)
-concave_distance = _jit(geometry.concave_distance)
-convex_distance = _jit(geometry.convex_distance)
-hertz_normal_force = _jit(contact.hertz_normal_force)
-hertz_elastic_energy = _jit(contact.hertz_elastic_energy)
-hertz_stiffness = _jit(contact.hertz_stiffness)
-damping_coefficient = _jit(contact.damping_coefficient)
-effective_radius = _jit(contact.effective_radius)
-mindlin_stiffness = _jit(friction.mindlin_stiffness)
-tangential_damping = _jit(friction.tangential_damping)
-restitution_for_damping = _jit(contact.restitution_for_damping)
-tangential_force = _jit(friction.tangential_force)
-rolling_resistance_torque = _jit(rolling.rolling_resistance_torque)
+from .compiled import jit as _jit
+from .compiled import (
+    damping_coefficient,
+    effective_radius,
+    hertz_elastic_energy,
+    hertz_normal_force,
+    hertz_stiffness,
+    mindlin_stiffness,
+    rolling_resistance_torque,
+    surface_contact,
+    tangential_damping,
+    tangential_force,
+)
 
 # status codes returned by run_steps
 DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW = 0, 1, 2, 3
-
-
-@_jit
-def surface_contact(px, py, s, seg, conc, conv):
-    """Signed distance, normal (body frame) and curvature of surface ``s`` seen from (px, py)."""
-    ns, nc = seg.shape[0], conc.shape[0]
-    if s < ns:
-        d, nx, ny, _ = segment_distance(px, py, seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3])
-        return d, nx, ny, 0.0
-    if s < ns + nc:
-        k = s - ns
-        d, nx, ny = concave_distance(px, py, conc[k, 0], conc[k, 1], conc[k, 2])
-        return d, nx, ny, -1.0 / conc[k, 2]
-    k = s - ns - nc
-    d, nx, ny = convex_distance(px, py, conv[k, 0], conv[k, 1], conv[k, 2])
-    return d, nx, ny, 1.0 / conv[k, 2]
 
 
 @_jit
@@ -343,11 +322,15 @@ def compute_forces(t, dt, x, v, w, r, m, inertia, mat,
             acc[i, 0] += fx
             acc[i, 1] += fy
             alpha[i] -= li * ft
+            diag[0] += (fx * wvx + fy * wvy) * dt
+            diag[1] -= ((px - offx) * fy - (py - offy) * fx) * dt
             if rolling_on:
                 mr = rolling_resistance_torque(mur[a, b], rstar, fn, w[i] - om, inertia[i], dt)
                 alpha[i] += mr
-            diag[0] += (fx * wvx + fy * wvy) * dt
-            diag[1] -= ((px - offx) * fy - (py - offy) * fx) * dt
+                # the wall's couple on the ball: its reaction turns the chamber back, and the
+                # drive does work mr om on it
+                diag[0] += mr * om * dt
+                diag[1] -= mr * dt
             if delta > diag[2] * r[i]:
                 diag[2] = delta / r[i]
     for i in range(n):

@@ -11,8 +11,14 @@ stiffness). What the adapter does, per step of ``dt``:
 2. rolling (if asked): a torque per ball from :func:`drumsim.effects.rolling.rolling_resistance_torque`
    with the normal force of each contact from the previous step's impulse / dt;
 3. ``space.step(dt)`` (``substeps`` times, dt / substeps each);
-4. every arbiter read in bulk (``pymunk.batch``) and reduced by one compiled kernel: chamber work
-   and angular impulse, new contacts as :class:`~drumsim.result.Impacts` rows, next rolling torques.
+4. the bodies' state and the arbiters read in bulk (``pymunk.batch``), only the fields needed,
+   and reduced by one compiled kernel (:mod:`drumsim.backends.pymunk_kernels`): the chamber's
+   work and angular impulse from the balls' momentum balance, new contacts as
+   :class:`~drumsim.result.Impacts` rows, the next rolling torques.
+
+What that costs over raw pymunk is measured by ``comparisons/bench_backends.py``; per-contact
+Python callbacks are avoided (a ``begin`` callback alone cost ~2.5 us a new contact, and a
+settled bed of 2000 balls makes 20-50 new contacts a step).
 
 Chamber shape (from :func:`drumsim.geometry.chamber_geometry`, the one source of it): polygon sides
 exactly; a circular drum as ``n`` segments, ``n`` the smallest count whose sagitta is at most
@@ -39,10 +45,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..effects.contact import effective_radius
-from ..effects.rolling import rolling_resistance_torque
 from ..errors import TimeStepError
-from ..geometry import concave_distance, convex_distance, segment_distance
 from ..initial import InitialBalls, scene_geometry
 from ..result import Impacts
 from ..scene import Scene
@@ -52,195 +55,6 @@ from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range
 #: centre can cross a zero-thickness lifter or another ball within one step; half of that leaves
 #: room for the speed estimate being low by 2x.
 MAX_STEP_FRACTION = 0.5
-
-
-# ---------------------------------------------------------------------------------------------
-# The compiled per-step reduction (built on first use: numba is imported only then)
-
-_KERNEL = None
-
-
-def _kernel():
-    """The per-step arbiter kernel, compiled once per process (cached on disk by numba)."""
-    global _KERNEL, _rolling_torque, _effective_radius, _segment_distance, _concave_distance, _convex_distance
-    global _surface_of, _slot, _body_index, _build_table, _counting_sort
-    if _KERNEL is None:
-        import numba
-
-        _rolling_torque = numba.njit(cache=True)(rolling_resistance_torque)
-        _effective_radius = numba.njit(cache=True)(effective_radius)
-        _segment_distance = numba.njit(cache=True)(segment_distance)
-        _concave_distance = numba.njit(cache=True)(concave_distance)
-        _convex_distance = numba.njit(cache=True)(convex_distance)
-        _surface_of = numba.njit(cache=True)(_surface_of_py)
-        _slot = numba.njit(cache=True)(_slot_py)
-        _body_index = numba.njit(cache=True)(_body_index_py)
-        _build_table = numba.njit(cache=True)(_build_table_py)
-        _counting_sort = numba.njit(cache=True)(_counting_sort_py)
-        _KERNEL = numba.njit(cache=True)(_after_step)
-    return _KERNEL
-
-
-# set by _kernel(); module globals so that numba resolves them when compiling _after_step
-_rolling_torque = _effective_radius = _segment_distance = _concave_distance = _convex_distance = None
-_surface_of = _slot = _body_index = _build_table = _counting_sort = None
-
-
-_EMPTY = np.uint64(0)
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-
-
-def _slot_py(key, mask):
-    """Home slot of a body id (a pointer) in the open-addressing table."""
-    return ((key >> np.uint64(4)) * _GOLDEN >> np.uint64(40)) & mask
-
-
-def _build_table_py(ids, keys, vals):
-    """Fill ``keys``/``vals`` (size a power of two, keys 0 = empty) so that id -> its index."""
-    mask = np.uint64(keys.shape[0] - 1)
-    for n in range(ids.shape[0]):
-        h = _slot(ids[n], mask)
-        while keys[h] != _EMPTY:
-            h = (h + np.uint64(1)) & mask
-        keys[h] = ids[n]
-        vals[h] = n
-
-
-def _body_index_py(keys, vals, key):
-    """Index of the body with id ``key`` (linear probing; a bisection cost 2x here)."""
-    mask = np.uint64(keys.shape[0] - 1)
-    h = _slot(key, mask)
-    while keys[h] != key:
-        h = (h + np.uint64(1)) & mask
-    return vals[h]
-
-
-def _counting_sort_py(key, items, n_keys):
-    """``items`` stably reordered by ``key[items]`` in [0, n_keys)."""
-    count = np.zeros(n_keys + 1, np.int64)
-    for k in items:
-        count[key[k] + 1] += 1
-    for c in range(n_keys):
-        count[c + 1] += count[c]
-    out = np.empty_like(items)
-    for k in items:
-        out[count[key[k]]] = k
-        count[key[k]] += 1
-    return out
-
-
-def _surface_of_py(qx, qy, seg, conc, conv):
-    """Geometry surface id nearest to the body-frame point (qx, qy), and its curvature [1/m]."""
-    best, sid, kappa = 1e300, -1, 0.0
-    for s in range(seg.shape[0]):
-        d = _segment_distance(qx, qy, seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3])[0]
-        if d < best:
-            best, sid, kappa = d, s, 0.0
-    base = seg.shape[0]
-    for c in range(conc.shape[0]):
-        d = abs(_concave_distance(qx, qy, conc[c, 0], conc[c, 1], conc[c, 2])[0])
-        if d < best:
-            best, sid, kappa = d, base + c, -1.0 / conc[c, 2]
-    base += conc.shape[0]
-    for c in range(conv.shape[0]):
-        d = abs(_convex_distance(qx, qy, conv[c, 0], conv[c, 1], conv[c, 2])[0])
-        if d < best:
-            best, sid, kappa = d, base + c, 1.0 / conv[c, 2]
-    return sid, kappa
-
-
-def _after_step(ai, af, ia, ib, ifirst, fj, fn, fpa, id_keys, id_vals, n_balls,
-                vel_prev, vel_now, cx, cy, th, vcx, vcy, om, seg, conc, conv, surf_mat, surf_class,
-                radii, inertia, mat, mu_r, rolling, dt, t, torque, imp, imp_n):
-    """Reduce one step's arbiters.
-
-    ai (M, *) uint64 / af (M, *) float64: the batch records; ia, ib, ifirst, fj, fn, fpa:
-    column offsets of body A id, body B id, first-contact flag, total impulse (on A), normal
-    (A -> B), contact point on A. vel_prev / vel_now (N + 1, 3): vx, vy, spin of every body
-    (balls, then the chamber) before and after the step. Chamber: centre (cx, cy) [m], angle th
-    [rad] after the step, velocity (vcx, vcy) [m/s] and om [rad/s] during it. Writes the rolling
-    torques for the next step into ``torque`` (N + 1,) and new contacts into ``imp`` rows
-    (t, i, j, kind, normal speed, x, y) from ``imp_n[0]`` on. Returns (work [J], angular impulse
-    [N m s]) of the chamber over the step.
-    """
-    if rolling:
-        torque[:] = 0.0
-    work, ang = 0.0, 0.0
-    c, s = math.cos(th), math.sin(th)
-    # pymunk keeps its arbiters in a hash set keyed by shape addresses, so their order changes from
-    # run to run; reduce them in the order of (lower body, higher body, contact x) so that the sums
-    # are reproducible. Two stable counting sorts (O(M + N), a comparison sort cost 4x more).
-    m_arb = ai.shape[0]
-    lo = np.empty(m_arb, np.int64)
-    hi = np.empty(m_arb, np.int64)
-    swapped = np.empty(m_arb, np.bool_)
-    for k in range(m_arb):
-        a = _body_index(id_keys, id_vals, ai[k, ia])
-        b = _body_index(id_keys, id_vals, ai[k, ib])
-        lo[k], hi[k], swapped[k] = min(a, b), max(a, b), a > b
-    tmp = _counting_sort(hi, np.arange(m_arb), n_balls + 1)
-    order = _counting_sort(lo, tmp, n_balls + 1)
-    k0 = 0
-    while k0 < m_arb:  # ties: one ball on several chamber shapes; order them by contact x
-        k1 = k0 + 1
-        while k1 < m_arb and lo[order[k1]] == lo[order[k0]] and hi[order[k1]] == hi[order[k0]]:
-            k1 += 1
-        for u in range(k0 + 1, k1):
-            v = u
-            while v > k0 and af[order[v], fpa] < af[order[v - 1], fpa]:
-                order[v], order[v - 1] = order[v - 1], order[v]
-                v -= 1
-        k0 = k1
-    for k in order:
-        a, b = (hi[k], lo[k]) if swapped[k] else (lo[k], hi[k])
-        jx, jy = af[k, fj], af[k, fj + 1]  # impulse on A
-        nx, ny = af[k, fn], af[k, fn + 1]  # A -> B
-        px, py = af[k, fpa], af[k, fpa + 1]  # on A's surface: within the overlap of the contact
-        jn = -(jx * nx + jy * ny)  # >= 0, pushes A and B apart
-        first = ai[k, ifirst] != 0
-        if a < n_balls and b < n_balls:
-            if rolling:
-                i, j = a, b
-                mu = mu_r[mat[i], mat[j]]
-                if mu > 0.0 and jn > 0.0:
-                    w_rel = vel_now[i, 2] - vel_now[j, 2]
-                    i_eff = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
-                    m = _rolling_torque(mu, _effective_radius(radii[i], 1.0 / radii[j]), jn / dt, w_rel, i_eff, dt)
-                    torque[i] += m
-                    torque[j] -= m
-            if first:
-                vrel = (vel_prev[b, 0] - vel_prev[a, 0]) * nx + (vel_prev[b, 1] - vel_prev[a, 1]) * ny
-                q = imp_n[0]
-                imp[q, 0], imp[q, 1], imp[q, 2], imp[q, 3] = t, min(a, b), max(a, b), 0.0
-                imp[q, 4], imp[q, 5], imp[q, 6] = max(0.0, -vrel), px, py
-                imp_n[0] = q + 1
-            continue
-        # a ball and the chamber: J_ball is the impulse on the ball
-        if a < n_balls:
-            i, sign = a, 1.0
-        else:
-            i, sign = b, -1.0
-        jbx, jby = sign * jx, sign * jy
-        wx, wy = vcx - om * (py - cy), vcy + om * (px - cx)  # wall velocity at the contact point
-        work += jbx * wx + jby * wy
-        rx, ry = px - cx, py - cy
-        ang += -(rx * jby - ry * jbx)  # the ball pushes the chamber with -J_ball
-        if rolling or first:
-            qx, qy = c * rx + s * ry, -s * rx + c * ry  # body frame
-            sid, kappa = _surface_of(qx, qy, seg, conc, conv)
-            if rolling:
-                mu = mu_r[mat[i], surf_mat[sid]]
-                if mu > 0.0 and jn > 0.0:
-                    torque[i] += _rolling_torque(mu, _effective_radius(radii[i], kappa), jn / dt,
-                                                 vel_now[i, 2] - om, inertia[i], dt)
-            if first:
-                # closing speed of the ball on the wall along the normal (sign-free: either order)
-                vrel = ((wx - vel_prev[i, 0]) * nx + (wy - vel_prev[i, 1]) * ny) * sign
-                q = imp_n[0]
-                imp[q, 0], imp[q, 1], imp[q, 2], imp[q, 3] = t, i, sid, surf_class[sid]
-                imp[q, 4], imp[q, 5], imp[q, 6] = max(0.0, -vrel), px, py
-                imp_n[0] = q + 1
-    return work, ang
 
 
 # ---------------------------------------------------------------------------------------------
@@ -435,44 +249,52 @@ class PymunkBackend(Backend):
 
         # -- batch buffers and id -> index (0..N-1 balls, N the chamber)
         ids = np.array([b.id for b in self.bodies] + [self.chamber.id], dtype=np.uint64)
-        size = 1 << max(4, int(4 * len(ids) - 1).bit_length())
-        self._id_keys, self._id_vals = np.zeros(size, np.uint64), np.zeros(size, np.int64)
-        self._kern = _kernel() if self._contact_on else None
-        if self._kern is not None:
-            _build_table(ids, self._id_keys, self._id_vals)
-        B = batch.BodyFields
-        self._vel_fields = B.VELOCITY | B.ANGULAR_VELOCITY
-        self._all_fields = B.ANGLE | B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
-        self._layout_all = batch.get_body_layout(self._all_fields)
-        self._buf_bodies = batch.Buffer()
+        B, A = batch.BodyFields, batch.ArbiterFields
         check = batch.Buffer()
         batch.get_space_bodies(space, B.BODY_ID, check)
         if not np.array_equal(np.frombuffer(check.int_buf(), dtype=np.uint64), ids):
             raise RuntimeError("pymunk body iteration order is not insertion order; the adapter relies on it")
-        A = batch.ArbiterFields
-        self._arb_fields = (A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.TOTAL_IMPULSE | A.NORMAL
-                            | A.POINT_A_1)
-        lay = batch.get_arbiter_layout(self._arb_fields)
-        self._istride, self._fstride = lay.int_stride, lay.float_stride
-        self._cols = (lay[A.BODY_A_ID][0], lay[A.BODY_B_ID][0], lay[A.IS_FIRST_CONTACT][0],
-                      lay[A.TOTAL_IMPULSE][0], lay[A.NORMAL][0], lay[A.POINT_A_1][0])
+        self._all_fields = B.ANGLE | B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+        self._layout_all = batch.get_body_layout(self._all_fields)
+        self._buf_bodies = batch.Buffer()
+        self._kern = None
+        if self._contact_on:
+            from . import pymunk_kernels
+            from .compiled import segment_bounds
+
+            self._kern = pymunk_kernels.after_step
+            size = 1 << max(4, int(4 * len(ids) - 1).bit_length())
+            self._id_table = np.zeros((size, 2), np.uint64)
+            pymunk_kernels.build_table(ids, self._id_table)
+            # per step: the bodies' state for the momentum balance; of the arbiters, the bodies,
+            # the first-contact flag and the normal (which surface), and the impulse only for rolling
+            self._state_fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+            lay = batch.get_body_layout(self._state_fields)
+            self._scols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
+            self._sstride = lay.float_stride
+            self._arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
+            if self._rolling_on:
+                self._arb_fields |= A.TOTAL_IMPULSE
+            lay = batch.get_arbiter_layout(self._arb_fields)
+            self._istride, self._fstride = lay.int_stride, lay.float_stride
+            self._acols = (lay[A.BODY_A_ID][0], lay[A.BODY_B_ID][0], lay[A.IS_FIRST_CONTACT][0], lay[A.NORMAL][0],
+                           lay[A.TOTAL_IMPULSE][0] if self._rolling_on else 0)
+            gx, gy = space.gravity
+            self._kern_balls = (balls.masses.astype(float), self.inertia, self.r, self.mat, float(gx), float(gy))
+            seg = np.ascontiguousarray(geom.segments, dtype=float).reshape(-1, 4)
+            self._kern_geometry = (seg, segment_bounds(seg), np.ascontiguousarray(geom.concave, dtype=float),
+                                   np.ascontiguousarray(geom.convex, dtype=float), geom.material.astype(np.int64),
+                                   geom.surface_class.astype(np.int64), self.mu_r)
+            self._chamber_id = np.uint64(self.chamber.id)
         self._buf_arb = batch.Buffer()
-        self._torque = np.zeros(n + 1)
+        self._torque = np.zeros(n + 1)  # [N m], rolling torques for the next step (0 for the chamber)
         self._buf_torque = batch.Buffer()
         self._buf_torque.set_float_buf(self._torque)
-        self._vel_prev = self._read_velocities()
-        self._vel_spare = self._vel_prev.copy()
         self._torque_field = B.TORQUE
+        self._vel_prev = self._read_velocities()
         self._translating = bool(scene.motion.vibrations)
         self._imp = np.zeros((max(1024, 4 * n), 7))
         self._imp_n = np.zeros(1, np.int64)
-        self._seg = np.ascontiguousarray(geom.segments, dtype=float)
-        self._conc = np.ascontiguousarray(geom.concave, dtype=float)
-        self._conv = np.ascontiguousarray(geom.convex, dtype=float)
-        self._surf_mat = geom.material.astype(np.int64)
-        self._surf_class = geom.surface_class.astype(np.int64)
-        self._kern_static = (self._seg, self._conc, self._conv, self._surf_mat, self._surf_class,
-                             self.r, self.inertia, self.mat, self.mu_r)
         self._ch = (float(off0[0]), float(off0[1]), float(m.angle(0.0)), 0.0, 0.0, 0.0)
 
         self._time = 0.0
@@ -586,6 +408,7 @@ class PymunkBackend(Backend):
     def take_impacts(self) -> Impacts:
         k = int(self._imp_n[0])
         rows = self._imp[:k]
+        rows = rows[np.lexsort((rows[:, 5], rows[:, 2], rows[:, 3], rows[:, 1], rows[:, 0]))]  # see pymunk_kernels: Order
         self._imp_n[0] = 0
         return Impacts(time=rows[:, 0].copy(), i=rows[:, 1].astype(np.int64), j=rows[:, 2].astype(np.int64),
                        kind=rows[:, 3].astype(np.int64), normal_speed=rows[:, 4].copy(),
@@ -600,6 +423,8 @@ class PymunkBackend(Backend):
                              "velocity target, Coulomb friction; rolling: constant directional torque "
                              "(drumsim.effects.rolling) with F_n = impulse / dt of the previous step",
             "integrator": "pymunk (semi-implicit Euler: positions with the old velocity, then velocities)",
+            "chamber_work": "from the balls' momentum balance over each pymunk step (pymunk_kernels), wall "
+                            "rolling couples included",
             "pymunk_version": self._pm.version,
             "dt_auto": self.dt_auto,
             "top_speed": self.top_speed,
@@ -686,23 +511,20 @@ class PymunkBackend(Backend):
         body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
         self._ch = (x, y, th, 0.0, 0.0, 0.0)
 
-    def _read_velocities(self, out: np.ndarray | None = None) -> np.ndarray:
-        """(N + 1, 3) vx, vy, spin of the balls and the chamber, into ``out`` if given."""
+    def _read_velocities(self) -> np.ndarray:
+        """(N + 1, 3) vx, vy, spin of the balls and the chamber."""
         buf = self._buf_bodies
         buf.clear()
-        self._batch.get_space_bodies(self.space, self._vel_fields, buf)
-        view = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n + 1, 3)
-        if out is None:
-            return view.copy()
-        np.copyto(out, view)
-        return out
+        b = self._batch.BodyFields
+        self._batch.get_space_bodies(self.space, b.VELOCITY | b.ANGULAR_VELOCITY, buf)
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n + 1, 3).copy()
 
     def _step(self, t_end: float) -> None:
         """One backend step: `substeps` pymunk steps, each reduced by the kernel. Written flat:
-        at N = 500 its Python costs about a tenth of a pymunk step."""
+        its Python runs once per pymunk step."""
         space, batch, h, sub_n = self.space, self._batch, self._h, self._sub
         kern, rolling = self._kern, self._rolling_on
-        frombuffer, n1 = np.frombuffer, self.n + 1
+        frombuffer, f64, u64 = np.frombuffer, np.float64, np.uint64
         bufb, bufa = self._buf_bodies, self._buf_arb
         for sub in range(sub_n):
             if rolling:
@@ -710,19 +532,17 @@ class PymunkBackend(Backend):
             space.step(h)
             if kern is None:
                 continue
-            vel_now = self._vel_spare
             bufb.clear()
-            batch.get_space_bodies(space, self._vel_fields, bufb)
-            np.copyto(vel_now, frombuffer(bufb.float_buf(), dtype=np.float64).reshape(n1, 3))
+            batch.get_space_bodies(space, self._state_fields, bufb)
+            state = frombuffer(bufb.float_buf(), dtype=f64).reshape(-1, self._sstride)
             bufa.clear()
             batch.get_space_arbiters(space, self._arb_fields, bufa)
-            ai = frombuffer(bufa.int_buf(), dtype=np.uint64).reshape(-1, self._istride)
-            af = frombuffer(bufa.float_buf(), dtype=np.float64).reshape(-1, self._fstride)
+            ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
+            af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
             if len(self._imp) - self._imp_n[0] < len(ai):
                 self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
-            work, ang = kern(ai, af, *self._cols, self._id_keys, self._id_vals, self.n, self._vel_prev, vel_now,
-                             *self._ch, *self._kern_static, rolling, h, t_end - (sub_n - 1 - sub) * h,
-                             self._torque, self._imp, self._imp_n)
+            work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
+                             self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
+                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
             self._work += work
             self._ang_impulse += ang
-            self._vel_prev, self._vel_spare = vel_now, self._vel_prev

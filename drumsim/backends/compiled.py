@@ -1,0 +1,85 @@
+"""numba copies of the shared physics and geometry, for the backends' compiled kernels.
+
+Nothing here is new physics: each law is the plain function in :mod:`drumsim.effects` or
+:mod:`drumsim.geometry`, compiled once so that ``hertz_kernels`` and ``pymunk_kernels`` call the
+same code. Importing this module imports numba; the backends do so only when they are built.
+
+Surfaces are numbered as in :class:`drumsim.geometry.ChamberGeometry`: the S segments
+``seg`` (S, 4) [m], then the C concave circles ``conc`` (C, 3) (cx, cy, radius) [m], then the K
+convex circles ``conv`` (K, 3), all in the chamber's body frame.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import geometry
+from ..effects import contact, friction, rolling
+
+jit = njit(cache=True, fastmath=False)
+
+segment_distance = jit(geometry.segment_distance)
+concave_distance = jit(geometry.concave_distance)
+convex_distance = jit(geometry.convex_distance)
+hertz_normal_force = jit(contact.hertz_normal_force)
+hertz_elastic_energy = jit(contact.hertz_elastic_energy)
+hertz_stiffness = jit(contact.hertz_stiffness)
+damping_coefficient = jit(contact.damping_coefficient)
+effective_radius = jit(contact.effective_radius)
+restitution_for_damping = jit(contact.restitution_for_damping)
+mindlin_stiffness = jit(friction.mindlin_stiffness)
+tangential_damping = jit(friction.tangential_damping)
+tangential_force = jit(friction.tangential_force)
+rolling_resistance_torque = jit(rolling.rolling_resistance_torque)
+
+
+@jit
+def surface_contact(px, py, s, seg, conc, conv):
+    """Signed distance [m], normal (body frame, towards the point) and curvature [1/m] of surface
+    ``s`` seen from the body-frame point (px, py)."""
+    ns, nc = seg.shape[0], conc.shape[0]
+    if s < ns:
+        d, nx, ny, _ = segment_distance(px, py, seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3])
+        return d, nx, ny, 0.0
+    if s < ns + nc:
+        k = s - ns
+        d, nx, ny = concave_distance(px, py, conc[k, 0], conc[k, 1], conc[k, 2])
+        return d, nx, ny, -1.0 / conc[k, 2]
+    k = s - ns - nc
+    d, nx, ny = convex_distance(px, py, conv[k, 0], conv[k, 1], conv[k, 2])
+    return d, nx, ny, 1.0 / conv[k, 2]
+
+
+def segment_bounds(seg):
+    """(S, 3) midpoint x, y [m] and half-length [m] of each segment: no point of a segment is
+    farther than its half-length from its midpoint (used to skip segments in a search)."""
+    out = np.empty((seg.shape[0], 3))
+    out[:, 0] = 0.5 * (seg[:, 0] + seg[:, 2])
+    out[:, 1] = 0.5 * (seg[:, 1] + seg[:, 3])
+    out[:, 2] = 0.5 * np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    return out
+
+
+@jit
+def nearest_surface(px, py, seg, bounds, conc, conv):
+    """Id of the surface nearest to the body-frame point (px, py) (by |signed distance|; the
+    lowest id of equals), for a contact point that lies on a surface. ``bounds``: from
+    :func:`segment_bounds`; a segment whose bound is already farther than the best is skipped,
+    which leaves the answer unchanged."""
+    ns, nc = seg.shape[0], conc.shape[0]
+    best, sid = math.inf, -1
+    for s in range(ns, ns + nc + conv.shape[0]):  # circles first: one root each
+        d = abs(surface_contact(px, py, s, seg, conc, conv)[0])
+        if d < best:
+            best, sid = d, s
+    for s in range(ns):
+        dx, dy = px - bounds[s, 0], py - bounds[s, 1]
+        reach = best + bounds[s, 2]
+        if dx * dx + dy * dy > reach * reach:
+            continue
+        d = segment_distance(px, py, seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3])[0]
+        if d < best or (d == best and s < sid):
+            best, sid = d, s
+    return sid
