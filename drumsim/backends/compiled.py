@@ -52,6 +52,18 @@ def surface_contact(px, py, s, seg, conc, conv):
     return d, nx, ny, 1.0 / conv[k, 2]
 
 
+@jit
+def record_impact(imp, imp_n, t, i, j, kind, speed, px, py):
+    """Append the impact row (t [s], i, j, kind, normal closing speed [m/s], x, y [m]) to ``imp``
+    at ``imp_n[0]``, the one layout both backends hand to :class:`drumsim.result.Impacts`. The count
+    grows even when ``imp`` is full, so that the caller can see how many rows it missed."""
+    k = imp_n[0]
+    if k < imp.shape[0]:
+        imp[k, 0], imp[k, 1], imp[k, 2], imp[k, 3] = t, i, j, kind
+        imp[k, 4], imp[k, 5], imp[k, 6] = speed, px, py
+    imp_n[0] = k + 1
+
+
 def segment_bounds(seg):
     """(S, 3) midpoint x, y [m] and half-length [m] of each segment: no point of a segment is
     farther than its half-length from its midpoint (used to skip segments in a search)."""

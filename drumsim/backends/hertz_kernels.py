@@ -29,6 +29,7 @@ from .compiled import (
     hertz_normal_force,
     hertz_stiffness,
     mindlin_stiffness,
+    record_impact,
     rolling_resistance_torque,
     surface_contact,
     tangential_damping,
@@ -208,20 +209,6 @@ def contact_energy(delta, xi, rstar, estar, gstar, friction_on):
 
 
 @_jit
-def _record(imp, imp_n, t, i, j, kind, vn, px, py):
-    k = imp_n[0]
-    if k < imp.shape[0]:
-        imp[k, 0] = t
-        imp[k, 1] = i
-        imp[k, 2] = j
-        imp[k, 3] = kind
-        imp[k, 4] = vn
-        imp[k, 5] = px
-        imp[k, 6] = py
-    imp_n[0] = k + 1
-
-
-@_jit
 def compute_forces(t, dt, x, v, w, r, m, inertia, mat,
                    estar, gstar, gamma, mu, mur,
                    nb_start, nb_j, nb_xi, nb_on,
@@ -265,7 +252,7 @@ def compute_forces(t, dt, x, v, w, r, m, inertia, mat,
             vt = ux * tx + uy * ty
             if nb_on[q] == 0:
                 nb_on[q] = 1
-                _record(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
+                record_impact(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
             a, b = mat[i], mat[j]
             rstar = effective_radius(r[i], 1.0 / r[j])
             fn, ft, nb_xi[q] = contact_forces(delta, vn, vt, nb_xi[q], rstar, m[i] * m[j] / (m[i] + m[j]),
@@ -312,7 +299,7 @@ def compute_forces(t, dt, x, v, w, r, m, inertia, mat,
             vt = ux * tx + uy * ty
             if wc_on[i, q] == 0:
                 wc_on[i, q] = 1
-                _record(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
+                record_impact(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
             a, b = mat[i], surf_mat[sid]
             rstar = effective_radius(r[i], curv)
             fn, ft, wc_xi[i, q] = contact_forces(delta, vn, vt, wc_xi[i, q], rstar, m[i], estar[a, b],

@@ -36,7 +36,8 @@ import math
 
 import numpy as np
 
-from .compiled import effective_radius, jit, nearest_surface, rolling_resistance_torque, surface_contact
+from .compiled import (effective_radius, jit, nearest_surface, record_impact, rolling_resistance_torque,
+                       surface_contact)
 
 _EMPTY = np.uint64(0)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -95,11 +96,9 @@ def _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, seg
 
 
 @jit
-def _record(imp, imp_n, t, i, j, kind, speed, px, py):
-    q = imp_n[0]
-    imp[q, 0], imp[q, 1], imp[q, 2], imp[q, 3] = t, i, j, kind
-    imp[q, 4], imp[q, 5], imp[q, 6] = speed, px, py
-    imp_n[0] = q + 1
+def _normal_impulse(af, k, ij, inl):
+    """Normal impulse [N s] of arbiter k, >= 0 when it pushes its bodies apart: -J_A . n(A -> B)."""
+    return -(af[k, ij] * af[k, inl] + af[k, ij + 1] * af[k, inl + 1])
 
 
 @jit
@@ -170,10 +169,10 @@ def after_step(ai, af, acols, table, chamber_id, state, scols, vel_prev,
                 nx, ny = dx / d, dy / d  # i -> j
                 li = radii[i] - 0.5 * (radii[i] + radii[j] - d)  # to mid-overlap, as in hertz
                 closing = (vel_prev[i, 0] - vel_prev[j, 0]) * nx + (vel_prev[i, 1] - vel_prev[j, 1]) * ny
-                _record(imp, imp_n, t, i, j, 0, max(0.0, closing), state[i, ox] + li * nx, state[i, ox + 1] + li * ny)
+                record_impact(imp, imp_n, t, i, j, 0, max(0.0, closing), state[i, ox] + li * nx, state[i, ox + 1] + li * ny)
             if rolling:
                 mu = mu_r[mat[i], mat[j]]
-                jn = -(af[k, ij] * af[k, inl] + af[k, ij + 1] * af[k, inl + 1])  # >= 0: pushes apart
+                jn = _normal_impulse(af, k, ij, inl)
                 if mu > 0.0 and jn > 0.0:
                     i_eff = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
                     mr = rolling_resistance_torque(mu, effective_radius(radii[i], 1.0 / radii[j]), jn / h,
@@ -189,7 +188,7 @@ def after_step(ai, af, acols, table, chamber_id, state, scols, vel_prev,
             n_new += 1
         if rolling:
             mu = mu_r[mat[i], surf_mat[sid]]
-            jn = -(af[k, ij] * af[k, inl] + af[k, ij + 1] * af[k, inl + 1])
+            jn = _normal_impulse(af, k, ij, inl)
             if mu > 0.0 and jn > 0.0:
                 kappa = surface_contact(qx, qy, sid, seg, conc, conv)[3]
                 contrib[n_c], owner[n_c] = rolling_resistance_torque(
@@ -247,7 +246,7 @@ def _record_wall_contacts(ai, af, acols, table, chamber_id, state, scols, vel_pr
         px, py = x - li * nx, y - li * ny
         wvx, wvy = ch[3] - ch[5] * (py - ch[1]), ch[4] + ch[5] * (px - ch[0])  # wall velocity at p
         closing = -((vel_prev[i, 0] - wvx) * nx + (vel_prev[i, 1] - wvy) * ny)
-        _record(imp, imp_n, t, i, sid, surf_class[sid], max(0.0, closing), px, py)
+        record_impact(imp, imp_n, t, i, sid, surf_class[sid], max(0.0, closing), px, py)
 
 
 @jit
