@@ -22,6 +22,9 @@ jit = njit(cache=True, fastmath=False)
 #: for a small function called once per contact with tuples of arrays: inlined into its callers
 #: (numba IR), which measured 10-15 % faster at N = 2000 than a call (comparisons/bench_hertz.py)
 jit_inline = njit(cache=True, fastmath=False, inline="always")
+#: for a loop over chunks of balls (``prange``) that numba runs on its threads; compiled only
+#: when a run asks for threads (the same source, compiled with :data:`jit`, runs them in turn)
+jit_parallel = njit(cache=True, fastmath=False, parallel=True)
 
 segment_distance = jit(geometry.segment_distance)
 concave_distance = jit(geometry.concave_distance)

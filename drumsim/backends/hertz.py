@@ -11,9 +11,14 @@ Model (each piece documented and cited where its formula lives):
   frame, with the wall's own velocity in the relative velocity (:mod:`drumsim.geometry`);
 * time stepping: velocity Verlet (second order, symplectic), velocity-dependent forces evaluated with
   the half-step velocity as in LAMMPS;
-* contact search: a Verlet list with a skin, built from sorted bins (O(N log N) per rebuild,
-  O(N) per step), rebuilt when a ball has moved half the skin in the lab or the chamber frame;
-  the all-pairs search stays as the reference (option ``neighbor_search = "brute"``).
+* contact search: a Verlet list with a skin, built from bins by a counting sort (O(N) per
+  rebuild and per step), rebuilt when a ball has moved half the skin in the lab or the chamber
+  frame; the all-pairs search stays as the reference (option ``neighbor_search = "brute"``);
+* memory order: the kernels renumber the balls in cell order every ``sort_every`` rebuilds, so
+  that neighbours in space are neighbours in memory; every output is mapped back to the scene's
+  ball order (frames, impact and contact rows, the checkpoint keeps the numbering);
+* threads: the force loop and the integration run on ``threads`` numba threads, with results
+  bit-identical to one thread (:mod:`drumsim.backends.hertz_kernels` says how).
 
 Time step: ``dt = min(dt_fraction t_c, rayleigh_fraction T_R)`` (defaults 0.02 and 0.2) with t_c the Hertz contact time at
 the highest expected impact speed (fall across the chamber + wall speed omega R + vibration speed
@@ -24,6 +29,7 @@ through each other.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Any, ClassVar
 
@@ -36,6 +42,11 @@ from ..initial import InitialBalls, scene_geometry
 from ..result import ContactForces, Impacts
 from ..scene import Scene
 from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range, whole_number
+
+#: threads='auto': one thread for every AUTO_BALLS_PER_THREAD balls, at most AUTO_THREADS_MAX
+#: (and never more than numba may start): below that the threads' start-up per step outweighs them
+AUTO_BALLS_PER_THREAD = 4000
+AUTO_THREADS_MAX = 2
 
 #: The stable limit, as fractions of the contact time and the Rayleigh time.
 STABLE_CONTACT_FRACTION = 0.2
@@ -91,6 +102,22 @@ def auto_time_step(limits: dict[str, float], options: dict[str, Any]) -> float:
     return min(options["dt_fraction"] * limits["contact_time"], options["rayleigh_fraction"] * limits["rayleigh_time"])
 
 
+@contextlib.contextmanager
+def _numba_threads(count: int):
+    """numba's thread count for this thread set to ``count`` for the block (0: left as it is)."""
+    if not count:
+        yield
+        return
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(count)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 class HertzBackend(Backend):
     """Explicit Hertz-Mindlin DEM (the reference backend)."""
 
@@ -126,6 +153,16 @@ class HertzBackend(Backend):
         "chunk": BackendOption(
             2000, "steps per call into the compiled kernel",
             whole_number(1, 10**9), "whole number >= 1"),
+        "threads": BackendOption(
+            "auto", "threads for the force loop and the integration (results are bit-identical for any count); "
+            f"'auto': up to {AUTO_THREADS_MAX} of the processors numba may use, one per {AUTO_BALLS_PER_THREAD} balls "
+            "(small scenes run faster on one)",
+            lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1024),
+            "'auto' or a whole number in [1, 1024]"),
+        "sort_every": BackendOption(
+            20, "renumber the balls in cell order (neighbours in space close in memory) at every n-th "
+            "neighbour-list rebuild; 0: never (changes results at round-off only: the order of sums)",
+            whole_number(0, 10**9), "whole number >= 0"),
     }
 
     def __init__(self, scene: Scene, balls: InitialBalls, *, dt: float | None = None,
@@ -163,6 +200,9 @@ class HertzBackend(Backend):
         self.m = balls.masses.astype(float)
         self.inertia = balls.inertias.astype(float)
         self.mat = balls.material.astype(np.int64)
+        # the kernels' numbering: kernel ball k is scene ball order[k] (renumbered in cell order)
+        self.order = np.arange(n, dtype=np.int64)
+        self._scene_balls = (self.r.copy(), self.m.copy(), self.inertia.copy(), self.mat.copy())
 
         # pair tables over materials
         mats = scene.materials
@@ -197,9 +237,11 @@ class HertzBackend(Backend):
         self.x_ref = np.full((n, 2), 1e30)
         self.xb = np.zeros((n, 2))
         self.xb_ref = np.full((n, 2), 1e30)
-        self._scratch = kern.Scratch(np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n))
-        self._spare = None  # a Pairs the neighbour list is rebuilt into, made to the list's capacity
-        self.counters = np.zeros(2, np.int64)
+        self._scratch = kern.Scratch(np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros((n, 2)), np.zeros(n))
+        self._spare = None  # a Pairs that holds the old list while a new one is built (the list's capacity)
+        self.threads = self._thread_count(opt["threads"], n)
+        self._chunks = kern.make_chunks(n, kw, self.threads, max(1024, n // 4))
+        self.counters = np.zeros(3, np.int64)  # rebuilds, listed pairs, renumberings
         self.diag = np.zeros(3)  # chamber work [J], angular impulse [N m s], max overlap / radius
         self.imp = np.zeros((max(1024, 4 * n), 7))
         self.imp_n = np.zeros(1, np.int64)
@@ -251,8 +293,8 @@ class HertzBackend(Backend):
             k = self._k
             e = k.elastic_energy(self._balls(), k.pose_at(path, 0), self._normal(), self._friction(),
                                  self._pairs(), self._walls())
-        return Frame(time=self.time, positions=self.x.copy(), velocities=self.v.copy(), angles=self.th.copy(),
-                     spins=self.w.copy(), chamber_angle=float(path.ang[0]),
+        return Frame(time=self.time, positions=self._scene_order(self.x), velocities=self._scene_order(self.v),
+                     angles=self._scene_order(self.th), spins=self._scene_order(self.w), chamber_angle=float(path.ang[0]),
                      chamber_offset=np.array([path.offx[0], path.offy[0]]),
                      chamber_angular_velocity=float(path.om[0]), chamber_velocity=np.array([path.vx[0], path.vy[0]]),
                      elastic_energy=float(e), chamber_work=float(self.diag[0]),
@@ -268,8 +310,11 @@ class HertzBackend(Backend):
                 lim["impact_speed"])
 
     def take_impacts(self) -> Impacts:
+        """Contacts begun since the last call, in the scene's ball numbering, sorted by (time, i,
+        kind, j, x): an order that does not depend on the kernels' numbering."""
         k = int(self.imp_n[0])
-        rows = self.imp[:k]
+        rows = self._rows_in_scene_order(self.imp[:k], 1, 2, 3)
+        rows = rows[np.lexsort((rows[:, 5], rows[:, 2], rows[:, 3], rows[:, 1], rows[:, 0]))]
         self.imp_n[0] = 0
         return Impacts(time=rows[:, 0].copy(), i=rows[:, 1].astype(np.int64), j=rows[:, 2].astype(np.int64),
                        kind=rows[:, 3].astype(np.int64), normal_speed=rows[:, 4].copy(), position=rows[:, 5:7].copy())
@@ -279,7 +324,8 @@ class HertzBackend(Backend):
         if not self._recording:
             return None
         k = int(self.contacts_n[0])
-        rows = self.contacts[:k]
+        rows = self._rows_in_scene_order(self.contacts[:k], 2, 3, 4)
+        rows = rows[np.lexsort((rows[:, 0], rows[:, 3], rows[:, 4], rows[:, 2], rows[:, 1]))]  # end, i, kind, j, start
         self.contacts_n[0] = 0
         return ContactForces(start=rows[:, 0].copy(), end=rows[:, 1].copy(), i=rows[:, 2].astype(np.int64),
                              j=rows[:, 3].astype(np.int64), kind=rows[:, 4].astype(np.int64),
@@ -299,13 +345,20 @@ class HertzBackend(Backend):
             "skin": self.skin,
             "neighbor_rebuilds": int(self.counters[0]),
             "listed_pairs": int(self.counters[1]),
+            "renumberings": int(self.counters[2]),
+            "threads": self.threads,
             "max_overlap_ratio": float(self.diag[2]),
             "damping_gamma": {f"{self.scene.materials[a].name}-{self.scene.materials[b].name}": self.gamma[a, b]
                               for a in range(len(self.scene.materials)) for b in range(a, len(self.scene.materials))},
         }
 
+    #: the checkpoint: every array in the kernels' numbering (``order`` (N,): kernel ball k is scene
+    #: ball order[k]; radii, masses, inertias and materials follow from it), the pair list and the
+    #: wall candidates with their histories, the reference positions of the last rebuild, counters
+    #: (rebuilds, listed pairs, renumberings) and diagnostics; ``clock``: time origin [s], steps
+    #: since it, started, steps of the run
     _STATE = ("x", "v", "th", "w", "acc", "alpha", "nb_start", "nb_j", "nb_h", "nb_on", "wc_n", "wc_s", "wc_h",
-              "wc_on", "x_ref", "xb_ref", "counters", "diag")
+              "wc_on", "x_ref", "xb_ref", "counters", "diag", "order")
 
     def state(self) -> dict[str, np.ndarray]:
         out = {k: getattr(self, k).copy() for k in self._STATE}
@@ -320,8 +373,14 @@ class HertzBackend(Backend):
             now, steps, started = state["clock"][:3]
             state["clock"] = np.array([now, 0.0, started, steps])
             state["counters"] = np.asarray(state["counters"])[:2]
+        if "order" not in state:  # written before the balls were renumbered (368558a and earlier)
+            state["order"] = np.arange(len(state["x"]), dtype=np.int64)
+            state["counters"] = np.concatenate([np.asarray(state["counters"])[:2], [0]]).astype(np.int64)
         for k in self._STATE:
             setattr(self, k, np.array(state[k]))
+        # the constant per-ball arrays in the checkpoint's numbering, in place (the kernels' tuples share them)
+        for mine, scene in zip((self.r, self.m, self.inertia, self.mat), self._scene_balls):
+            mine[:] = scene[self.order]
         if self.nb_h.shape[-1] != self._h or self.wc_h.shape[-1] != self._h:
             raise BackendError(f"backend 'hertz': the checkpoint keeps {self.nb_h.shape[-1]} history values a "
                                f"contact, this run {self._h} (record_contact_forces must be as it was)")
@@ -374,7 +433,52 @@ class HertzBackend(Backend):
             self._spare = k.Pairs(np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, self._h)),
                                   np.zeros(cap, np.uint8))
         return k.Neighbours(self.skin, self.option_values["neighbor_search"] == "cells", self.x_ref, self.xb,
-                            self.xb_ref, self._spare)
+                            self.xb_ref, self._spare, self.order, int(self.option_values["sort_every"]))
+
+    def _chunk_data(self):
+        """(Chunks, Edges, WallLog) for this thread count and the wall candidates' width."""
+        k, (ch, eg, wl) = self._k, self._chunks
+        n, kw = self.wc_s.shape
+        if len(ch.flag) != self.threads or (self.threads > 1 and len(wl.row) != n * kw):
+            self._chunks = k.make_chunks(n, kw, self.threads, max(len(eg.q), 1024, n // 4))
+        return self._chunks
+
+    @staticmethod
+    def _thread_count(value, n: int) -> int:
+        """Threads for option ``threads`` (a count, or 'auto': see AUTO_BALLS_PER_THREAD)."""
+        if value != "auto":
+            return int(value)
+        import numba
+
+        return int(max(1, min(AUTO_THREADS_MAX, numba.config.NUMBA_NUM_THREADS, n // AUTO_BALLS_PER_THREAD)))
+
+    def _threaded(self):
+        """The kernels' ``threaded`` argument (None: the chunks in turn in this thread) and the numba
+        thread count to set for the call (0: leave it)."""
+        if self.threads == 1:
+            return None, 0
+        import numba
+
+        return True, min(self.threads, numba.config.NUMBA_NUM_THREADS)
+
+    def _scene_order(self, a: np.ndarray) -> np.ndarray:
+        """A per-ball array (N, ...) of the kernels' numbering in the scene's (a copy)."""
+        out = np.empty_like(a)
+        out[self.order] = a
+        return out
+
+    def _rows_in_scene_order(self, rows: np.ndarray, ci: int, cj: int, ckind: int) -> np.ndarray:
+        """Record rows (copied) with their ball indices (columns ci, cj; cj only for ball-ball rows,
+        kind 0) in the scene's numbering, a ball-ball row's ends ordered i < j (its speed, point and
+        impulses do not depend on which end is i)."""
+        rows = rows.copy()
+        i = self.order[rows[:, ci].astype(np.int64)]
+        ball = rows[:, ckind] == 0
+        j = rows[:, cj].astype(np.int64)
+        j[ball] = self.order[j[ball]]
+        rows[:, ci] = np.where(ball, np.minimum(i, j), i)
+        rows[:, cj] = np.where(ball, np.maximum(i, j), j)
+        return rows
 
     def _initial_forces(self) -> None:
         """Forces at the start, so that the first half kick has them."""
@@ -385,15 +489,29 @@ class HertzBackend(Backend):
             return
         path = self._path(np.array([self.time]))
         pose = k.pose_at(path, 0)
-        k.body_positions(self.x, pose, self.xb)
+        s = self._scratch
+        s.xt[:], s.vp[:], s.wp[:] = self.x, self.v, self.w
+        k.body_positions(s.xt, pose, self.xb)
         while True:
-            status = k.rebuild(self.x, self.r, self._neighbours(), self._pairs(), self._walls(), self.counters)
+            status = k.rebuild(self._balls(), s, self._neighbours(), self._pairs(), self._walls(), self.counters)
             if status == k.DONE:
                 break
             self._grow(status)
-        k.compute_forces(self.time, self._dt, self._balls(), self.v, self.w, pose, self._g[0], self._g[1],
-                         self._normal(), self._friction(), self.mur if self._rolling_on else None,
-                         self._pairs(), self._walls(), self._log(), self._record())
+        room = self.nb_start[-1] + self.wc_s.size
+        while len(self.imp) < self.imp_n[0] + room:
+            self._grow(k.IMPACTS_FULL)
+        while self._recording and len(self.contacts) < self.contacts_n[0] + room:
+            self._grow(k.CONTACTS_FULL)
+        threaded, nthreads = self._threaded()
+        while True:
+            with _numba_threads(nthreads):
+                status = k.compute_forces(self.time, self._dt, self._balls(), s, pose, self._g[0], self._g[1],
+                                          self._normal(), self._friction(), self.mur if self._rolling_on else None,
+                                          self._pairs(), self._walls(), self._neighbours(), self._log(),
+                                          self._record(), *self._chunk_data(), threaded)
+            if status == k.DONE:
+                break
+            self._grow(status)
 
     def _grow(self, status: int) -> None:
         """More room after a kernel call stopped with ``status``."""
@@ -419,6 +537,9 @@ class HertzBackend(Backend):
             self.imp = np.concatenate([self.imp, np.zeros_like(self.imp)])
         elif status == k.CONTACTS_FULL:
             self.contacts = np.concatenate([self.contacts, np.zeros_like(self.contacts)])
+        elif status == k.EDGES_FULL:
+            n, kw = self.wc_s.shape
+            self._chunks = k.make_chunks(n, kw, self.threads, 2 * len(self._chunks[1].q))
 
     def _step_to(self, t_end: float) -> None:
         if not self._started:
@@ -434,9 +555,11 @@ class HertzBackend(Backend):
             if not self._contact_on:
                 done, status = self._free_flight(n), k.DONE
             else:
-                done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1], self._normal(),
-                                           fric, mur, self._pairs(), self._walls(), self._neighbours(), self._log(),
-                                           self._record(), self._scratch)
+                threaded, nthreads = self._threaded()
+                with _numba_threads(nthreads):
+                    done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1], self._normal(),
+                                               fric, mur, self._pairs(), self._walls(), self._neighbours(), self._log(),
+                                               self._record(), self._scratch, *self._chunk_data(), threaded)
             self._count += done
             self._steps += done
             n_total -= done

@@ -9,24 +9,27 @@ arranges the loops.
 State and parameters travel in named tuples of arrays (the on-disk cache keys on their types; each
 kernel takes the fields it loops over into locals first, which measured faster than reading them
 from the tuple inside the loop), N balls, M materials, P listed pairs, KW wall candidates per ball,
-H history values per contact:
+H history values per contact, T chunks (threads):
 
 * :class:`Balls`: ``x`` (N, 2) [m], ``v`` (N, 2) [m/s], ``th`` (N,) [rad], ``w`` (N,) [rad/s],
   ``acc`` (N, 2) [m/s^2], ``alpha`` (N,) [rad/s^2], ``r`` [m], ``m`` [kg], ``inertia`` [kg m^2],
-  ``mat`` (N,) material index;
+  ``mat`` (N,) material index: all in the kernel's numbering (below);
 * :class:`Normal` pair tables (M, M): ``estar`` E* [Pa], ``gamma`` (Tsuji damping, dimensionless);
   :class:`Friction`: ``gstar`` G* [Pa], ``mu``; rolling: ``mur`` (M, M);
-* :class:`Pairs`: half neighbour list (Verlet list with a skin), pairs i < j in rows, ``start``
-  (N + 1,), ``j`` (P,), per-pair history ``h`` (P, H) and ``on`` (P,) (in contact);
+* :class:`Pairs`: half neighbour list (Verlet list with a skin), pairs i < j in rows sorted by j,
+  ``start`` (N + 1,), ``j`` (P,), per-pair history ``h`` (P, H) and ``on`` (P,) (in contact);
 * :class:`Walls`: surfaces ``seg`` (S, 4), ``conc`` (C, 3), ``conv`` (K, 3) [m] (body frame, see
   :mod:`drumsim.backends.compiled`), ``surf_mat``, ``surf_class``; per ball the candidates ``n``
   (N,), ``s`` (N, KW) surface ids, history ``h`` (N KW, H) (row i KW + q), ``on`` (N, KW);
 * :class:`Path`: the chamber at each step of a call, (n,) arrays: time ``t`` [s], ``ang`` [rad],
-  centre ``offx``, ``offy`` [m], ``om`` [rad/s], centre velocity ``vx``, ``vy`` [m/s].
+  centre ``offx``, ``offy`` [m], ``om`` [rad/s], centre velocity ``vx``, ``vy`` [m/s];
+* :class:`Scratch`: one step's trial state (below); :class:`Chunks`: the split into threads.
 
 History row of a contact: ``h[0]`` the tangential spring xi [m]; with contact-force recording also
 ``h[1]`` start time [s], ``h[2]`` peak normal force [N], ``h[3]`` normal impulse [N s],
-``h[4]`` tangential impulse [N s] (along t = (-n_y, n_x), n from j into i).
+``h[4]`` tangential impulse [N s] (along t = (-n_y, n_x), n from j into i). Swapping i and j leaves
+all five unchanged (n and t flip with the relative velocity), so a pair's history survives a
+renumbering that swaps its ends.
 
 **Effects are compiled in or out.** Friction, rolling resistance and contact-force recording are
 arguments that are either their data or ``None``; numba compiles one specialisation per
@@ -34,7 +37,38 @@ combination and removes every ``if x is not None`` branch of an absent effect be
 branch that survived would not compile: it reads fields of ``None``), so an effect that is off is
 never evaluated nor branched on. Each specialisation is cached on disk (tests/test_hertz_kernels.py
 checks that a fresh process compiles none again). New effects (body forces, pair forces) join the
-same way: one more argument, data or ``None``.
+same way: one more argument, data or ``None``, and a call in :func:`chunk_forces` (per-ball terms
+over the chunk's own balls ``lo..hi``, after :func:`body_forces`). The threaded kernel is one more
+such argument (``threaded``: None or True), so a serial run never compiles the parallel code.
+
+**Neighbour search** (:func:`rebuild`): balls binned in cells of side 2 r_max + skin by a counting
+sort, O(N); each ball tests the 3 x 3 cells around it. The all-pairs search stays as the reference
+(:func:`build_pairs_brute`, option ``neighbor_search = "brute"``).
+
+**Numbering.** The kernels work in their own ball numbering, which :func:`rebuild` renumbers in
+cell order (row-major bins) at every ``sort_every``-th rebuild, so that neighbours in space are
+neighbours in memory; ``Neighbours.order`` (N,) maps kernel index -> scene index, and the backend
+maps every output back (frames, impact and contact rows). Per-ball arrays are permuted together in
+:func:`renumber` (effect data carried per ball must join there). Renumbering changes the order in
+which the forces on a ball are summed, hence results at round-off; whether and when it happens
+depends only on the state (the rebuild count), so a resumed run renumbers at the same steps.
+
+**Threads, without changing a bit.** Balls are split into T contiguous chunks, ``Chunks.bounds``
+(T + 1,), balanced by work; chunk c owns balls lo..hi-1 and the pair rows starting there. A pair
+(i, j) whose j lies beyond hi (an *edge* pair) would write to another chunk's ball: its force is
+computed first, for all chunks at once (:func:`ball_contacts` with ``edges``), into a slot; then every chunk
+(:func:`chunk_forces`) resets its balls' sums, adds the edge forces that other chunks' rows give
+its balls (in row order), runs its rows and walls as the serial loop does (an edge pair's slot in
+its place in the row), and finishes its balls' step. Each ball's forces are therefore summed in
+exactly the serial order, and the logs (impact rows, contact rows, the chamber's work) are merged
+in chunk order, which is the serial order: **any thread count gives bit-identical results** (tested
+for 1 to 4 chunks), and the choice of numba threading layer (which thread takes which chunk) does
+not matter. Per step: one parallel region for the edge pairs, one for everything else (forces,
+kick, the next step's trial drift and rebuild test); the rebuild and the merges are serial.
+
+Step order, per step k (:func:`run_steps`): the trial drift to t_k (half kick, drift: ``Scratch``,
+from the committed state, done at the end of the previous step), a rebuild if a ball has moved half
+the skin, the forces at t_k with the predicted velocities, the second half kick, commit.
 """
 from __future__ import annotations
 
@@ -42,9 +76,11 @@ import math
 from collections import namedtuple
 
 import numpy as np
+from numba import prange
 
 from .compiled import jit as _jit
 from .compiled import jit_inline as _jit_inline
+from .compiled import jit_parallel as _jit_parallel
 from .compiled import (
     body_from_lab,
     contact_lever,
@@ -64,7 +100,7 @@ from .compiled import (
 )
 
 # status codes returned by run_steps
-DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL = 0, 1, 2, 3, 4
+DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL, EDGES_FULL = 0, 1, 2, 3, 4, 5
 
 Balls = namedtuple("Balls", "x v th w acc alpha r m inertia mat")
 Normal = namedtuple("Normal", "estar gamma")
@@ -72,22 +108,43 @@ Friction = namedtuple("Friction", "gstar mu")
 Pairs = namedtuple("Pairs", "start j h on")
 Walls = namedtuple("Walls", "seg conc conv surf_mat surf_class n s h on")
 Path = namedtuple("Path", "t ang offx offy om vx vy")
-#: Verlet-list upkeep: skin [m], cells (bool: sorted bins, else all pairs), reference positions in
-#: the lab and body frames (N, 2), body-frame positions now (N, 2), a spare Pairs to build into
-Neighbours = namedtuple("Neighbours", "skin cells x_ref xb xb_ref spare")
+#: Verlet-list upkeep: skin [m], cells (bool: binned search, else all pairs), reference positions in
+#: the lab and body frames (N, 2), body-frame positions now (N, 2), a spare Pairs (the old list
+#: while a new one is built), ``order`` (N,) kernel index -> scene index, ``sort_every``
+#: (renumber at every sort_every-th rebuild; 0 never)
+Neighbours = namedtuple("Neighbours", "skin cells x_ref xb xb_ref spare order sort_every")
 #: what a step reports: impact rows ``imp`` (I, 7) and their count ``imp_n`` (1,); ``diag`` (3,):
 #: [0] work by the chamber [J], [1] angular impulse on the chamber [N m s], [2] largest overlap /
-#: radius; ``counters`` (2,): [0] neighbour-list rebuilds, [1] listed pairs
+#: radius; ``counters`` (3,): [0] neighbour-list rebuilds, [1] listed pairs, [2] renumberings
 Log = namedtuple("Log", "imp imp_n diag counters")
 #: finished contacts (recording on): ``rows`` (C, 8): start [s], end [s], i, j, kind, peak normal
 #: force [N], normal impulse [N s], tangential impulse [N s]; ``n`` (1,) rows written
 ContactLog = namedtuple("ContactLog", "rows n")
-#: per-step scratch: trial positions xt (N, 2), predicted velocities vp (N, 2), spins wp (N,)
-Scratch = namedtuple("Scratch", "xt vp wp")
+#: one step's trial state, from the committed one: positions after the step xt (N, 2), the
+#: half-kicked velocities vh (N, 2) and spins wh (N,), the predicted velocities at the new time
+#: vp (N, 2) and spins wp (N,) (for the velocity-dependent forces)
+Scratch = namedtuple("Scratch", "xt vh wh vp wp")
+#: the split into T chunks (threads): ``bounds`` (T + 1,) ball ranges (chunk c owns balls
+#: bounds[c]..bounds[c + 1] - 1 and their pair rows); ``flag`` (T,) a ball of the chunk has moved
+#: half the skin; this step's ``imp_n``, ``rec_n`` (T,) next impact / contact row of each chunk,
+#: ``overlap`` (T,) its largest overlap / radius
+Chunks = namedtuple("Chunks", "bounds flag imp_n rec_n overlap")
+#: edge pairs (j in a later chunk than i), E of them: ``start`` (T + 1,) each chunk's range of
+#: ``q`` (pair index) and ``i`` (its row); ``flag`` (E,) what happened (EDGE_*); ``f`` (E, 8): fx,
+#: fy [N] on i, l_i F_t, l_j F_t [N m], rolling torque on i [N m], closing speed [m/s], contact
+#: point x, y [m]; ``ghost_start`` (T + 1,) each chunk's range of ``ghost``: the slots of the edge
+#: pairs whose j it owns, in pair order
+Edges = namedtuple("Edges", "start q i flag f ghost_start ghost")
+#: with several chunks, the chamber's work terms of each wall contact, summed in ball order after
+#: the chunks: ``n`` (T,) contacts chunk c listed in ``row`` from bounds[c] KW on (wall-candidate
+#: rows), ``work`` (N KW, 4): the contact's work [J] and angular impulse [N m s], the rolling
+#: couple's work and angular impulse
+WallLog = namedtuple("WallLog", "n row work")
 #: the chamber at one instant: cos, sin of its angle, centre [m], angular velocity, centre velocity
 Pose = namedtuple("Pose", "c s ox oy om vx vy")
 
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
+EDGE_CONTACT, EDGE_FIRST, EDGE_ENDED = 1, 2, 4  # edge_flag bits
 
 
 @_jit
@@ -96,11 +153,29 @@ def pose_at(path, k):
                 path.om[k], path.vx[k], path.vy[k])
 
 
+def make_chunks(n: int, kw: int, threads: int, edges: int) -> tuple:
+    """Empty (Chunks, Edges, WallLog) for n balls, kw wall candidates a ball, ``threads`` chunks and
+    room for ``edges`` edge pairs (one chunk: no edges, no wall log)."""
+    t = max(1, int(threads))
+    e = edges if t > 1 else 0
+    w = n * kw if t > 1 else 0
+    i64 = np.int64
+    return (Chunks(np.zeros(t + 1, i64), np.zeros(t, np.uint8), np.zeros(t, i64), np.zeros(t, i64), np.zeros(t)),
+            Edges(np.zeros(t + 1, i64), np.zeros(e, i64), np.zeros(e, i64), np.zeros(e, np.uint8), np.zeros((e, 8)),
+                  np.zeros(t + 1, i64), np.zeros(e, i64)),
+            WallLog(np.zeros(t, i64), np.zeros(w, i64), np.zeros((w, 4))))
+
+
 # --- neighbour lists ---------------------------------------------------------------------------
 
 
 @_jit
-def _cell_keys(x, cell):
+def bin_balls(x, cell, max_cells):
+    """Balls in square cells (counting sort, O(N)): returns (cell of each ball (N,), ``cstart``
+    (cells + 1,), ``members`` (N,) balls cell by cell, ascending within a cell, ``ncx``). Cells of
+    side at least ``cell`` [m] on the balls' bounding box with a margin of one empty cell, so that
+    the 3 x 3 cells around a ball always exist; wider if the box would need more than
+    ``max_cells`` (any side >= the cut-off finds every pair)."""
     n = x.shape[0]
     xmin, ymin = np.inf, np.inf
     xmax, ymax = -np.inf, -np.inf
@@ -109,65 +184,90 @@ def _cell_keys(x, cell):
         ymin = min(ymin, x[i, 1])
         xmax = max(xmax, x[i, 0])
         ymax = max(ymax, x[i, 1])
-    ncx = int((xmax - xmin) / cell) + 3
-    cx = np.empty(n, np.int64)
-    cy = np.empty(n, np.int64)
-    keys = np.empty(n, np.int64)
+    side = cell
+    ncx = int((xmax - xmin) / side) + 3
+    ncy = int((ymax - ymin) / side) + 3
+    if ncx * ncy > max_cells:
+        side *= math.sqrt(ncx * ncy / max_cells)
+        ncx = int((xmax - xmin) / side) + 3
+        ncy = int((ymax - ymin) / side) + 3
+    cid = np.empty(n, np.int64)
+    cstart = np.zeros(ncx * ncy + 1, np.int64)
     for i in range(n):
-        cx[i] = int((x[i, 0] - xmin) / cell) + 1
-        cy[i] = int((x[i, 1] - ymin) / cell) + 1
-        keys[i] = cy[i] * ncx + cx[i]
-    return cx, cy, keys, ncx
+        c = (int((x[i, 1] - ymin) / side) + 1) * ncx + int((x[i, 0] - xmin) / side) + 1
+        cid[i] = c
+        cstart[c + 1] += 1
+    for c in range(ncx * ncy):
+        cstart[c + 1] += cstart[c]
+    fill = cstart[:-1].copy()
+    members = np.empty(n, np.int64)
+    for i in range(n):
+        members[fill[cid[i]]] = i
+        fill[cid[i]] += 1
+    return cid, cstart, members, ncx
 
 
 @_jit
-def build_pairs_cells(x, r, skin, nb_start, nb_j):
-    """Half neighbour list from sorted bins (cells of side 2 r_max + skin): O(N log N).
+def _cut_off(r, skin):
+    """Side [m] of a search cell: the largest pair distance that can be listed, 2 r_max + skin."""
+    rmax = 0.0
+    for i in range(r.shape[0]):
+        rmax = max(rmax, r[i])
+    return 2.0 * rmax + skin
+
+
+@_jit
+def _sort_row(nb_j, a, b):
+    """Insertion sort of nb_j[a:b] (a row of ~3 pairs, usually sorted already)."""
+    for p in range(a + 1, b):
+        v = nb_j[p]
+        q = p - 1
+        while q >= a and nb_j[q] > v:
+            nb_j[q + 1] = nb_j[q]
+            q -= 1
+        nb_j[q + 1] = v
+
+
+@_jit
+def build_pairs_binned(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j):
+    """Half neighbour list from the bins of :func:`bin_balls`: pairs i < j closer than
+    r_i + r_j + skin, each row sorted by j (so that history can be carried over by a merge).
 
     Fills ``nb_start`` (N + 1,) and ``nb_j``; returns the number of pairs, or -needed if
     ``nb_j`` is too small (nothing else is valid then).
     """
     n = x.shape[0]
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, r[i])
-    cell = 2.0 * rmax + skin
-    cx, cy, keys, ncx = _cell_keys(x, cell)
-    order = np.argsort(keys)
-    skeys = keys[order]
     cap = nb_j.shape[0]
     count = 0
     for i in range(n):
         nb_start[i] = count
+        xi, yi, ri = x[i, 0], x[i, 1], r[i]
         for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                key = (cy[i] + dy) * ncx + cx[i] + dx
-                lo = np.searchsorted(skeys, key)
-                hi = np.searchsorted(skeys, key, side="right")
-                for q in range(lo, hi):
-                    j = order[q]
-                    if j <= i:
-                        continue
-                    ddx = x[j, 0] - x[i, 0]
-                    ddy = x[j, 1] - x[i, 1]
-                    cut = r[i] + r[j] + skin
-                    if ddx * ddx + ddy * ddy < cut * cut:
-                        if count < cap:
-                            nb_j[count] = j
-                        count += 1
-        # keep each row sorted by j so that history can be carried over by a merge
-        a, b = nb_start[i], min(count, cap)
-        for p in range(a + 1, b):
-            v = nb_j[p]
-            q = p - 1
-            while q >= a and nb_j[q] > v:
-                nb_j[q + 1] = nb_j[q]
-                q -= 1
-            nb_j[q + 1] = v
+            row = cid[i] + dy * ncx
+            for q in range(cstart[row - 1], cstart[row + 2]):  # three cells of a row are contiguous
+                j = members[q]
+                if j <= i:
+                    continue
+                ddx = x[j, 0] - xi
+                ddy = x[j, 1] - yi
+                cut = ri + r[j] + skin
+                if ddx * ddx + ddy * ddy < cut * cut:
+                    if count < cap:
+                        nb_j[count] = j
+                    count += 1
+        _sort_row(nb_j, nb_start[i], min(count, cap))
     nb_start[n] = count
     if count > cap:
         return -count
     return count
+
+
+@_jit
+def build_pairs_cells(x, r, skin, nb_start, nb_j):
+    """The binned half list for positions x (N, 2), radii r (N,) [m] (see
+    :func:`build_pairs_binned`)."""
+    cid, cstart, members, ncx = bin_balls(x, _cut_off(r, skin), 4 * x.shape[0] + 64)
+    return build_pairs_binned(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j)
 
 
 @_jit
@@ -209,43 +309,113 @@ def carry_history(old, new):
 
 
 @_jit
+def copy_pairs(src, dst):
+    """dst := src (the listed pairs only)."""
+    count = src.start[src.start.shape[0] - 1]
+    dst.start[:] = src.start
+    dst.j[:count] = src.j[:count]
+    dst.h[:count, :] = src.h[:count, :]
+    dst.on[:count] = src.on[:count]
+
+
+@_jit
+def translate_pairs(old, inv, new):
+    """The list ``old`` in a new numbering (ball k becomes inv[k]) into ``new``: each pair's ends
+    mapped (and swapped where the order of its ends changes), rows re-sorted by j, history kept."""
+    n = inv.shape[0]
+    count = old.start[n]
+    fill = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        for q in range(old.start[i], old.start[i + 1]):
+            fill[min(inv[i], inv[old.j[q]]) + 1] += 1
+    for i in range(n):
+        fill[i + 1] += fill[i]
+    new.start[:] = fill
+    for i in range(n):
+        for q in range(old.start[i], old.start[i + 1]):
+            a, b = inv[i], inv[old.j[q]]
+            lo = min(a, b)
+            p = fill[lo]
+            fill[lo] += 1
+            new.j[p] = max(a, b)
+            new.h[p, :] = old.h[q, :]
+            new.on[p] = old.on[q]
+    nh = new.h.shape[1]
+    hrow = np.empty(nh)
+    for i in range(n):  # insertion sort of each row by j, history alongside
+        a, b = new.start[i], new.start[i + 1]
+        for p in range(a + 1, b):
+            v, on = new.j[p], new.on[p]
+            for c in range(nh):
+                hrow[c] = new.h[p, c]
+            q = p - 1
+            while q >= a and new.j[q] > v:
+                new.j[q + 1], new.on[q + 1] = new.j[q], new.on[q]
+                new.h[q + 1, :] = new.h[q, :]
+                q -= 1
+            new.j[q + 1], new.on[q + 1] = v, on
+            for c in range(nh):
+                new.h[q + 1, c] = hrow[c]
+    return count
+
+
+@_jit
+def renumber(perm, b, s, nbr, walls):
+    """Renumber the balls: new ball k is old ball perm[k]. Every per-ball array moves with it
+    (the balls, the step's scratch, the reference and body-frame positions, the wall candidates
+    and their history, ``nbr.order``); the pair list is translated by :func:`rebuild`."""
+    for a in (b.x, b.v, b.acc, s.xt, s.vh, s.vp, nbr.x_ref, nbr.xb, nbr.xb_ref):
+        a[:, :] = a[perm]
+    for a in (b.th, b.w, b.alpha, b.r, b.m, b.inertia, s.wh, s.wp):
+        a[:] = a[perm]
+    b.mat[:] = b.mat[perm]
+    nbr.order[:] = nbr.order[perm]
+    walls.n[:] = walls.n[perm]
+    walls.s[:, :] = walls.s[perm]
+    walls.on[:, :] = walls.on[perm]
+    n, kw = walls.s.shape
+    h = walls.h.reshape((n, kw, walls.h.shape[1]))
+    h[:, :, :] = h[perm]
+
+
+@_jit
 def build_walls(xb, r, skin, walls):
     """Per ball, the surfaces within reach (distance < r + skin, body frame), history carried
-    over by surface id. Returns False if a ball has more candidates than ``walls.s`` has columns."""
+    over by surface id. Returns False, leaving that ball and those after it as they were, if a ball
+    has more candidates than ``walls.s`` has columns (a retry with more columns gives the same)."""
     n = xb.shape[0]
     kw = walls.s.shape[1]
     seg, conc, conv = walls.seg, walls.conc, walls.conv
     ns = seg.shape[0] + conc.shape[0] + conv.shape[0]
-    new_s = np.empty(kw, np.int64)
+    new_s = np.empty(ns, np.int64)
     nh = walls.h.shape[1]
     new_h = np.empty((kw, nh))
     new_on = np.empty(kw, np.uint8)
-    ok = True
     for i in range(n):
         c = 0
         for s in range(ns):
             d, _, _, _ = surface_contact(xb[i, 0], xb[i, 1], s, seg, conc, conv)
             if d < r[i] + skin:
-                if c >= kw:
-                    ok = False
-                    break
                 new_s[c] = s
-                new_on[c] = 0
-                for k in range(nh):
-                    new_h[c, k] = 0.0
-                for q in range(walls.n[i]):
-                    if walls.s[i, q] == s:
-                        for k in range(nh):
-                            new_h[c, k] = walls.h[i * kw + q, k]
-                        new_on[c] = walls.on[i, q]
                 c += 1
+        if c > kw:
+            return False
+        for p in range(c):
+            new_on[p] = 0
+            for k in range(nh):
+                new_h[p, k] = 0.0
+            for q in range(walls.n[i]):
+                if walls.s[i, q] == new_s[p]:
+                    for k in range(nh):
+                        new_h[p, k] = walls.h[i * kw + q, k]
+                    new_on[p] = walls.on[i, q]
         for q in range(c):
             walls.s[i, q] = new_s[q]
             for k in range(nh):
                 walls.h[i * kw + q, k] = new_h[q, k]
             walls.on[i, q] = new_on[q]
         walls.n[i] = c
-    return ok
+    return True
 
 
 @_jit
@@ -256,37 +426,37 @@ def body_positions(x, pose, xb):
 
 
 @_jit
-def needs_rebuild(x, x_ref, xb, xb_ref, limit2):
-    for i in range(x.shape[0]):
-        dx = x[i, 0] - x_ref[i, 0]
-        dy = x[i, 1] - x_ref[i, 1]
-        if dx * dx + dy * dy > limit2:
-            return True
-        dx = xb[i, 0] - xb_ref[i, 0]
-        dy = xb[i, 1] - xb_ref[i, 1]
-        if dx * dx + dy * dy > limit2:
-            return True
-    return False
-
-
-@_jit
-def rebuild(x, r, nbr, pairs, walls, counters):
-    """Neighbour list and wall candidates for the lab positions x (N, 2) and the body-frame
-    positions ``nbr.xb``, history carried over. Returns DONE, REBUILD_OVERFLOW (``counters[1]``
-    then holds the pairs needed) or WALLS_OVERFLOW; on overflow ``pairs`` is untouched."""
+def rebuild(b, s, nbr, pairs, walls, counters):
+    """Neighbour list and wall candidates for the trial positions ``s.xt`` (N, 2) and the
+    body-frame positions ``nbr.xb``, history carried over; first, at every ``nbr.sort_every``-th
+    rebuild, the balls renumbered in cell order (:func:`renumber`). Returns DONE,
+    REBUILD_OVERFLOW (``counters[1]`` then holds the pairs needed) or WALLS_OVERFLOW; on overflow
+    the list is the old one (renumbered with the balls), and a retry with more room gives what a
+    first try with enough room would have."""
+    x, r = s.xt, b.r
+    n = x.shape[0]
     spare = nbr.spare
-    if nbr.cells:
-        count = build_pairs_cells(x, r, nbr.skin, spare.start, spare.j)
+    cell = _cut_off(r, nbr.skin)
+    cid, cstart, members, ncx = bin_balls(x, cell, 4 * n + 64)
+    if nbr.sort_every > 0 and counters[0] % nbr.sort_every == 0:
+        inv = np.empty(n, np.int64)
+        for k in range(n):
+            inv[members[k]] = k
+        renumber(members, b, s, nbr, walls)
+        translate_pairs(pairs, inv, spare)  # the old list, in the new numbering
+        cid, cstart, members, ncx = bin_balls(x, cell, 4 * n + 64)
+        counters[2] += 1
     else:
-        count = build_pairs_brute(x, r, nbr.skin, spare.start, spare.j)
+        copy_pairs(pairs, spare)
+    if nbr.cells:
+        count = build_pairs_binned(x, r, nbr.skin, cid, cstart, members, ncx, pairs.start, pairs.j)
+    else:
+        count = build_pairs_brute(x, r, nbr.skin, pairs.start, pairs.j)
     if count < 0:
+        copy_pairs(spare, pairs)
         counters[1] = -count
         return REBUILD_OVERFLOW
-    carry_history(pairs, spare)
-    pairs.start[:] = spare.start
-    pairs.j[:count] = spare.j[:count]
-    pairs.h[:count, :] = spare.h[:count, :]
-    pairs.on[:count] = spare.on[:count]
+    carry_history(spare, pairs)
     if not build_walls(nbr.xb, r, nbr.skin, walls):
         return WALLS_OVERFLOW
     nbr.x_ref[:, :] = x
@@ -296,23 +466,84 @@ def rebuild(x, r, nbr, pairs, walls, counters):
     return DONE
 
 
+@_jit
+def partition(pairs, walls, ch, eg):
+    """Split the balls into len(ch.flag) chunks of about equal work (pairs + wall candidates + 1
+    a ball), list the edge pairs (j beyond the chunk of i) and, per chunk, the edge slots that
+    write to its balls. Returns False if there are more edge pairs than ``eg.q`` holds."""
+    nch = ch.flag.shape[0]
+    n = pairs.start.shape[0] - 1
+    bounds = ch.bounds
+    bounds[0], bounds[nch] = 0, n
+    if nch == 1:
+        eg.start[:] = 0
+        eg.ghost_start[:] = 0
+        return True
+    total = pairs.start[n] + n + walls.n.sum()
+    c, work = 1, 0
+    for i in range(n):
+        while c < nch and work * nch >= c * total:
+            bounds[c] = i
+            c += 1
+        work += pairs.start[i + 1] - pairs.start[i] + 1 + walls.n[i]
+    while c < nch:
+        bounds[c] = n
+        c += 1
+    owner = np.empty(n, np.int64)
+    for c in range(nch):
+        owner[bounds[c]:bounds[c + 1]] = c
+    cap = eg.q.shape[0]
+    e = 0
+    count = np.zeros(nch + 1, np.int64)
+    for c in range(nch):
+        eg.start[c] = e
+        hi = bounds[c + 1]
+        for i in range(bounds[c], hi):
+            for q in range(pairs.start[i], pairs.start[i + 1]):
+                j = pairs.j[q]
+                if j >= hi:
+                    if e < cap:
+                        eg.q[e], eg.i[e] = q, i
+                    count[owner[j] + 1] += 1
+                    e += 1
+    eg.start[nch] = e
+    if e > cap:
+        return False
+    for c in range(nch):
+        count[c + 1] += count[c]
+    eg.ghost_start[:] = count
+    for k in range(e):  # by the chunk of j, in pair order
+        t = owner[pairs.j[eg.q[k]]]
+        eg.ghost[count[t]] = k
+        count[t] += 1
+    return True
+
+
 # --- forces --------------------------------------------------------------------------------------
 
 
-@_jit_inline
-def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt):
-    """Normal and tangential force [N] of one contact between materials a and b, its history row
-    ``h[q]`` updated: the one place where the effect functions are put together, for ball-ball and
-    ball-wall contacts alike. ``fric`` None: frictionless (compiled out)."""
-    n0 = hertz_stiffness(normal.estar[a, b], rstar)
-    gamma = normal.gamma[a, b]
+@_jit
+def contact_force(xi, delta, vn, vt, rstar, mstar, estar, gamma, gstar, mu, dt, friction):
+    """Normal and tangential force [N] of one contact and its tangential spring [m] after the step
+    (``xi`` before it): the one place where the effect functions are put together, for ball-ball and
+    ball-wall contacts alike. The pair's E*, gamma, G*, mu (scalars: a helper with array or tuple
+    arguments costs their reference counting at every call). ``friction`` False (a constant of the
+    caller's specialisation, folded away): frictionless."""
+    n0 = hertz_stiffness(estar, rstar)
     fn = hertz_normal_force(delta, vn, n0, damping_coefficient(gamma, mstar, n0))
     ft = 0.0
+    if friction:
+        kt = mindlin_stiffness(gstar, rstar, delta)
+        ft, xi = tangential_force(xi + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt), mu, fn)
+    return fn, ft, xi
+
+
+@_jit
+def _tables(normal, fric):
+    """The pair tables (M, M) E*, gamma, G*, mu; without friction its two are stand-ins, never read."""
     if fric is not None:
-        kt = mindlin_stiffness(fric.gstar[a, b], rstar, delta)
-        ft, h[q, 0] = tangential_force(h[q, 0] + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt),
-                                       fric.mu[a, b], fn)
-    return fn, ft
+        return normal.estar, normal.gamma, fric.gstar, fric.mu
+    return normal.estar, normal.gamma, normal.estar, normal.gamma
 
 
 @_jit
@@ -336,68 +567,133 @@ def _record_step(h, q, t, first, fn, ft, dt):
 
 
 @_jit
-def _record_end(rec, h, q, t, i, j, kind):
-    k = rec.n[0]
-    if k < rec.rows.shape[0]:
-        rows = rec.rows
+def _record_end(rows, rec_n, h, q, t, i, j, kind):
+    k = rec_n[0]
+    if k < rows.shape[0]:
         rows[k, 0], rows[k, 1], rows[k, 2], rows[k, 3], rows[k, 4] = h[q, 1], t, i, j, kind
         rows[k, 5], rows[k, 6], rows[k, 7] = h[q, 2], h[q, 3], h[q, 4]
-    rec.n[0] = k + 1
+    rec_n[0] = k + 1
 
 
 @_jit
-def body_forces(b, gx, gy):
-    """Start the step's sums: acc := m g [N] (gravity; 0 without it), alpha := 0."""
-    acc, alpha, m = b.acc, b.alpha, b.m
-    for i in range(m.shape[0]):
+def body_forces(acc, alpha, m, lo, hi, gx, gy):
+    """Start the step's sums of balls lo..hi-1: acc := m g [N] (gravity; 0 without it), alpha := 0."""
+    for i in range(lo, hi):
         acc[i, 0] = m[i] * gx
         acc[i, 1] = m[i] * gy
         alpha[i] = 0.0
 
 
 @_jit
-def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec):
-    """Add the ball-ball contact forces [N] and torques [N m] at time t to b.acc and b.alpha,
-    with the velocities v (N, 2) and spins w (N,) given (the step's prediction); update the
-    pairs' history, record new contacts in ``log`` and, with ``rec``, finished ones."""
-    x, r, m, mat, inertia, acc, alpha = b.x, b.r, b.m, b.mat, b.inertia, b.acc, b.alpha
+def edge_reactions(c, acc, alpha, nbj, mur, eg):
+    """Add to chunk c's balls the reactions of the edge pairs of earlier chunks' rows, in pair
+    order: where the serial loop adds them, before any row of chunk c."""
+    f, flags, q = eg.f, eg.flag, eg.q
+    for g in range(eg.ghost_start[c], eg.ghost_start[c + 1]):
+        e = eg.ghost[g]
+        if flags[e] & EDGE_CONTACT:
+            j = nbj[q[e]]
+            acc[j, 0] -= f[e, 0]
+            acc[j, 1] -= f[e, 1]
+            alpha[j] -= f[e, 3]
+            if mur is not None:
+                alpha[j] -= f[e, 4]
+
+
+@_jit
+def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg):
+    """Ball-ball contacts at time t, with the step's positions ``s.xt`` and predicted velocities
+    ``s.vp``, ``s.wp``; the pairs' history updated. ``edges`` True: chunk c's edge pairs (j in a
+    later chunk), their forces into their slots (:class:`Edges`), what is recorded of them left for
+    the rows; False: chunk c's rows, forces [N] and torques [N m] added to b.acc and b.alpha of
+    both balls (an edge pair's from its slot), new contacts recorded into ``imp`` from row
+    ``ch.imp_n[c]`` and, with ``rec``, finished ones. One loop for both, so that the physics is
+    written once: a helper taking arrays pays their reference counts at every call (a per-pair
+    helper measured 60x slower)."""
+    x, r, m, mat, inertia, acc, alpha = s.xt, b.r, b.m, b.mat, b.inertia, b.acc, b.alpha
+    v, w = s.vp, s.wp
     start, nbj, hist, on = pairs.start, pairs.j, pairs.h, pairs.on
-    diag, imp, imp_n = log.diag, log.imp, log.imp_n
-    for i in range(x.shape[0]):
-        for q in range(start[i], start[i + 1]):
-            j = nbj[q]
-            dx = x[i, 0] - x[j, 0]
-            dy = x[i, 1] - x[j, 1]
-            rs = r[i] + r[j]
-            d2 = dx * dx + dy * dy
-            if d2 >= rs * rs:
-                if rec is not None:
-                    if on[q] != 0:
-                        _record_end(rec, hist, q, t, i, j, 0)
-                on[q] = 0
-                hist[q, 0] = 0.0
-                continue
-            d = math.sqrt(d2)
-            delta = rs - d
-            nx, ny = dx / d, dy / d  # from j into i
-            tx, ty = -ny, nx
-            li, lj = contact_lever(r[i], delta), contact_lever(r[j], delta)
-            # contact-point velocity of i relative to j; w x (-l n) = -l w t, w x (l n) = l w t
-            ux = v[i, 0] - v[j, 0] - (li * w[i] + lj * w[j]) * tx
-            uy = v[i, 1] - v[j, 1] - (li * w[i] + lj * w[j]) * ty
-            vn = ux * nx + uy * ny
-            vt = ux * tx + uy * ty
-            first = on[q] == 0
-            if first:
-                on[q] = 1
-                record_impact(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
-            a, c = mat[i], mat[j]
-            rstar = effective_radius(r[i], 1.0 / r[j])
-            fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, c, normal, fric, dt)
+    edge_q, edge_i, f, flags = eg.q, eg.i, eg.f, eg.flag
+    estar, gamma, gstar, mu = _tables(normal, fric)
+    imp_n = ch.imp_n[c:c + 1]
+    rec_n = ch.rec_n[c:c + 1]
+    lo, hi = ch.bounds[c], ch.bounds[c + 1]
+    if edges:
+        k0, k1 = eg.start[c], eg.start[c + 1]
+    else:
+        k0, k1 = start[lo], start[hi]
+    e = eg.start[c]  # the rows' next edge slot
+    top = ch.overlap[c]
+    i = lo
+    for k in range(k0, k1):
+        if edges:
+            q, i = edge_q[k], edge_i[k]
+        else:
+            q = k
+            while q >= start[i + 1]:
+                i += 1
+        j = nbj[q]
+        if not edges and j >= hi:  # an edge pair (last in its row): its force is in slot e
+            flag = flags[e]
             if rec is not None:
-                _record_step(hist, q, t, first, fn, ft, dt)
-            fx = fn * nx + ft * tx
-            fy = fn * ny + ft * ty
+                if flag & EDGE_ENDED:
+                    _record_end(rec.rows, rec_n, hist, q, t, i, j, 0)
+            if flag & EDGE_CONTACT:
+                if flag & EDGE_FIRST:
+                    record_impact(imp, imp_n, t, i, j, 0, f[e, 5], f[e, 6], f[e, 7])
+                acc[i, 0] += f[e, 0]
+                acc[i, 1] += f[e, 1]
+                alpha[i] -= f[e, 2]
+                if mur is not None:
+                    alpha[i] += f[e, 4]
+            e += 1
+            continue
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        rs = r[i] + r[j]
+        d2 = dx * dx + dy * dy
+        if d2 >= rs * rs:
+            ended = on[q] != 0
+            on[q] = 0
+            hist[q, 0] = 0.0
+            if edges:
+                flags[k] = EDGE_ENDED if ended else 0
+            elif rec is not None:
+                if ended:
+                    _record_end(rec.rows, rec_n, hist, q, t, i, j, 0)
+            continue
+        d = math.sqrt(d2)
+        delta = rs - d
+        nx, ny = dx / d, dy / d  # from j into i
+        tx, ty = -ny, nx
+        li, lj = contact_lever(r[i], delta), contact_lever(r[j], delta)
+        # contact-point velocity of i relative to j; w x (-l n) = -l w t, w x (l n) = l w t
+        ux = v[i, 0] - v[j, 0] - (li * w[i] + lj * w[j]) * tx
+        uy = v[i, 1] - v[j, 1] - (li * w[i] + lj * w[j]) * ty
+        vn = ux * nx + uy * ny
+        vt = ux * tx + uy * ty
+        first = on[q] == 0
+        if first:
+            on[q] = 1
+        a, cm = mat[i], mat[j]
+        rstar = effective_radius(r[i], 1.0 / r[j])
+        fn, ft, hist[q, 0] = contact_force(hist[q, 0], delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), estar[a, cm],
+                                           gamma[a, cm], gstar[a, cm], mu[a, cm], dt, fric is not None)
+        if rec is not None:
+            _record_step(hist, q, t, first, fn, ft, dt)
+        fx = fn * nx + ft * tx
+        fy = fn * ny + ft * ty
+        mr = 0.0
+        if mur is not None:
+            ieff = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+            mr = rolling_resistance_torque(mur[a, cm], rstar, fn, w[i] - w[j], ieff, dt)
+        if edges:
+            flags[k] = EDGE_CONTACT | (EDGE_FIRST if first else 0)
+            f[k, 0], f[k, 1], f[k, 2], f[k, 3], f[k, 4] = fx, fy, li * ft, lj * ft, mr
+            f[k, 5], f[k, 6], f[k, 7] = -vn, x[i, 0] - li * nx, x[i, 1] - li * ny
+        else:
+            if first:
+                record_impact(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
             acc[i, 0] += fx
             acc[i, 1] += fy
             acc[j, 0] -= fx
@@ -405,25 +701,31 @@ def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec):
             alpha[i] -= li * ft
             alpha[j] -= lj * ft
             if mur is not None:
-                ieff = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
-                mr = rolling_resistance_torque(mur[a, c], rstar, fn, w[i] - w[j], ieff, dt)
                 alpha[i] += mr
                 alpha[j] -= mr
-            if delta > diag[2] * min(r[i], r[j]):
-                diag[2] = delta / min(r[i], r[j])
+        top = max(top, delta / min(r[i], r[j]))
+    ch.overlap[c] = top
 
 
 @_jit
-def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec):
-    """Add the ball-wall contact forces and torques at time t (as :func:`ball_contacts`), in the
-    chamber's body frame at ``pose``; the chamber's work and angular impulse go to ``log.diag``."""
-    x, r, m, mat, inertia, acc, alpha = b.x, b.r, b.m, b.mat, b.inertia, b.acc, b.alpha
-    diag, imp, imp_n = log.diag, log.imp, log.imp_n
+def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec, ch, wl):
+    """Chunk c's ball-wall contacts at time t (as :func:`ball_contacts`), in the chamber's body
+    frame at ``pose``; the chamber's work and angular impulse go to ``diag`` (one chunk) or, in
+    order, to the chunk's part of the wall log (several: summed in :func:`merge_logs`)."""
+    x, r, m, mat, inertia, acc, alpha = s.xt, b.r, b.m, b.mat, b.inertia, b.acc, b.alpha
+    v, w = s.vp, s.wp
+    imp_n = ch.imp_n[c:c + 1]
+    rec_n = ch.rec_n[c:c + 1]
     seg, conc, conv = walls.seg, walls.conc, walls.conv
     wn, ws, hist, on, surf_mat, surf_class = walls.n, walls.s, walls.h, walls.on, walls.surf_mat, walls.surf_class
     c_, s_, ox, oy, om, vcx, vcy = pose.c, pose.s, pose.ox, pose.oy, pose.om, pose.vx, pose.vy
+    estar, gamma, gstar, mu = _tables(normal, fric)
     kw = ws.shape[1]
-    for i in range(x.shape[0]):
+    lo, hi = ch.bounds[c], ch.bounds[c + 1]
+    direct = ch.flag.shape[0] == 1
+    listed = lo * kw
+    top = ch.overlap[c]
+    for i in range(lo, hi):
         if wn[i] == 0:
             continue
         bx, by = body_from_lab(x[i, 0], x[i, 1], c_, s_, ox, oy)
@@ -435,7 +737,7 @@ def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec):
             if delta <= 0.0:
                 if rec is not None:
                     if on[i, q] != 0:
-                        _record_end(rec, hist, row, t, i, sid, surf_class[sid])
+                        _record_end(rec.rows, rec_n, hist, row, t, i, sid, surf_class[sid])
                 on[i, q] = 0
                 hist[row, 0] = 0.0
                 continue
@@ -452,9 +754,10 @@ def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec):
             if first:
                 on[i, q] = 1
                 record_impact(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
-            a, c = mat[i], surf_mat[sid]
+            a, cm = mat[i], surf_mat[sid]
             rstar = effective_radius(r[i], curv)
-            fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, c, normal, fric, dt)
+            fn, ft, hist[row, 0] = contact_force(hist[row, 0], delta, vn, vt, rstar, m[i], estar[a, cm], gamma[a, cm],
+                                                 gstar[a, cm], mu[a, cm], dt, fric is not None)
             if rec is not None:
                 _record_step(hist, row, t, first, fn, ft, dt)
             fx = fn * nx + ft * tx
@@ -462,36 +765,176 @@ def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec):
             acc[i, 0] += fx
             acc[i, 1] += fy
             alpha[i] -= li * ft
-            diag[0] += (fx * wvx + fy * wvy) * dt
-            diag[1] -= ((px - ox) * fy - (py - oy) * fx) * dt
+            work, turn = (fx * wvx + fy * wvy) * dt, ((px - ox) * fy - (py - oy) * fx) * dt
+            mr = 0.0
             if mur is not None:
-                mr = rolling_resistance_torque(mur[a, c], rstar, fn, w[i] - om, inertia[i], dt)
+                mr = rolling_resistance_torque(mur[a, cm], rstar, fn, w[i] - om, inertia[i], dt)
                 alpha[i] += mr
-                # the wall's couple on the ball: its reaction turns the chamber back, and the
-                # drive does work mr om on it
-                diag[0] += mr * om * dt
-                diag[1] -= mr * dt
-            if delta > diag[2] * r[i]:
-                diag[2] = delta / r[i]
+            if direct:
+                diag[0] += work
+                diag[1] -= turn
+                if mur is not None:
+                    # the wall's couple on the ball: its reaction turns the chamber back, and the
+                    # drive does work mr om on it
+                    diag[0] += mr * om * dt
+                    diag[1] -= mr * dt
+            else:
+                wl.row[listed] = row
+                wl.work[row, 0], wl.work[row, 1] = work, turn
+                wl.work[row, 2], wl.work[row, 3] = mr * om * dt, mr * dt
+                listed += 1
+            top = max(top, delta / r[i])
+    if not direct:
+        wl.n[c] = listed - lo * kw
+    ch.overlap[c] = top
 
 
 @_jit
-def to_accelerations(b):
-    """Forces and torques summed in acc, alpha -> accelerations [m/s^2], [rad/s^2]."""
-    acc, alpha, m, inertia = b.acc, b.alpha, b.m, b.inertia
-    for i in range(m.shape[0]):
+def trial(c, dt, b, s, pose, nbr, limit2, ch):
+    """The next step's trial state of chunk c's balls (:class:`Scratch`): half kick, positions after
+    the step, predicted velocities, body-frame positions at ``pose``; ``ch.flag[c]`` set if one has
+    moved more than sqrt(limit2) [m] from where the list was built (lab or chamber frame)."""
+    x, v, w, acc, alpha = b.x, b.v, b.w, b.acc, b.alpha
+    xt, vh, wh, vp, wp = s.xt, s.vh, s.wh, s.vp, s.wp
+    x_ref, xb, xb_ref = nbr.x_ref, nbr.xb, nbr.xb_ref
+    moved = False
+    for i in range(ch.bounds[c], ch.bounds[c + 1]):
+        vh[i, 0] = v[i, 0] + 0.5 * dt * acc[i, 0]
+        vh[i, 1] = v[i, 1] + 0.5 * dt * acc[i, 1]
+        wh[i] = w[i] + 0.5 * dt * alpha[i]
+        xt[i, 0] = x[i, 0] + dt * vh[i, 0]
+        xt[i, 1] = x[i, 1] + dt * vh[i, 1]
+        vp[i, 0] = vh[i, 0] + 0.5 * dt * acc[i, 0]
+        vp[i, 1] = vh[i, 1] + 0.5 * dt * acc[i, 1]
+        wp[i] = wh[i] + 0.5 * dt * alpha[i]
+        xb[i, 0], xb[i, 1] = body_from_lab(xt[i, 0], xt[i, 1], pose.c, pose.s, pose.ox, pose.oy)
+        dx = xt[i, 0] - x_ref[i, 0]
+        dy = xt[i, 1] - x_ref[i, 1]
+        ex = xb[i, 0] - xb_ref[i, 0]
+        ey = xb[i, 1] - xb_ref[i, 1]
+        if dx * dx + dy * dy > limit2 or ex * ex + ey * ey > limit2:
+            moved = True
+    ch.flag[c] = moved
+
+
+@_jit
+def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, nbr,
+               limit2, nxt, more):
+    """Chunk c at time t: its balls' accelerations into b.acc (N, 2) and b.alpha (N,), each ball's
+    force terms in the order of the serial loop (per-ball terms, the reactions of earlier chunks'
+    edge pairs, the pair rows, the walls); with ``step``, the second half kick and commit, and with
+    ``more`` the next step's trial state at the pose ``nxt``."""
+    lo, hi = ch.bounds[c], ch.bounds[c + 1]
+    x, v, th, w, acc, alpha, m, inertia = b.x, b.v, b.th, b.w, b.acc, b.alpha, b.m, b.inertia
+    body_forces(acc, alpha, m, lo, hi, gx, gy)
+    # (per-ball force terms of further effects join here, over lo..hi)
+    edge_reactions(c, acc, alpha, pairs.j, mur, eg)
+    ball_contacts(c, False, t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+    wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, log.diag, log.imp, rec, ch, wl)
+    xt, vh, wh = s.xt, s.vh, s.wh
+    for i in range(lo, hi):  # accelerations; the second half kick; commit
         acc[i, 0] /= m[i]
         acc[i, 1] /= m[i]
         alpha[i] /= inertia[i]
+        if step:
+            v[i, 0] = vh[i, 0] + 0.5 * dt * acc[i, 0]
+            v[i, 1] = vh[i, 1] + 0.5 * dt * acc[i, 1]
+            w[i] = wh[i] + 0.5 * dt * alpha[i]
+            x[i, 0] = xt[i, 0]
+            x[i, 1] = xt[i, 1]
+            th[i] += dt * wh[i]
+    if step and more:
+        trial(c, dt, b, s, nxt, nbr, limit2, ch)
+
+
+def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg):
+    for c in prange(ch.flag.shape[0]):
+        ball_contacts(c, True, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg)
+
+
+def _chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, nbr, limit2,
+                nxt, more):
+    for c in prange(ch.flag.shape[0]):
+        chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, nbr,
+                   limit2, nxt, more)
+
+
+def _trial_pass(dt, b, s, pose, nbr, limit2, ch):
+    for c in prange(ch.flag.shape[0]):
+        trial(c, dt, b, s, pose, nbr, limit2, ch)
+
+
+# each pass compiled twice from the one source: serial (prange is range) and on numba's threads
+edge_pass, edge_pass_threaded = _jit(_edge_pass), _jit_parallel(_edge_pass)
+chunk_pass, chunk_pass_threaded = _jit(_chunk_pass), _jit_parallel(_chunk_pass)
+trial_pass, trial_pass_threaded = _jit(_trial_pass), _jit_parallel(_trial_pass)
 
 
 @_jit
-def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec):
-    """Accelerations at time t into b.acc (N, 2) and b.alpha (N,): the force terms in turn."""
-    body_forces(b, gx, gy)
-    ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec)
-    wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec)
-    to_accelerations(b)
+def open_logs(log, rec, pairs, kw, ch):
+    """Where each chunk writes this step: impact and contact rows from its own offset (room for
+    all its pairs and wall candidates), its largest overlap from the log's."""
+    for c in range(ch.flag.shape[0]):
+        lo = ch.bounds[c]
+        ch.imp_n[c] = log.imp_n[0] + pairs.start[lo] + lo * kw
+        if rec is not None:
+            ch.rec_n[c] = rec.n[0] + pairs.start[lo] + lo * kw
+        ch.overlap[c] = log.diag[2]
+
+
+@_jit
+def merge_logs(log, rec, pairs, kw, ch, wl, mur):
+    """The chunks' rows moved together in chunk order, the chamber's work terms summed in ball
+    order, the largest overlap taken: what one serial loop would have written (the caller has
+    checked that every chunk's rows fit: :func:`run_steps`)."""
+    nch = ch.flag.shape[0]
+    diag = log.diag
+    k = log.imp_n[0]
+    kr = rec.n[0] if rec is not None else 0
+    for c in range(nch):
+        lo = ch.bounds[c]
+        for row in range(log.imp_n[0] + pairs.start[lo] + lo * kw, ch.imp_n[c]):
+            if row != k:
+                log.imp[k, :] = log.imp[row, :]
+            k += 1
+        if rec is not None:
+            for row in range(rec.n[0] + pairs.start[lo] + lo * kw, ch.rec_n[c]):
+                if row != kr:
+                    rec.rows[kr, :] = rec.rows[row, :]
+                kr += 1
+        if nch > 1:
+            for p in range(lo * kw, lo * kw + wl.n[c]):
+                row = wl.row[p]
+                diag[0] += wl.work[row, 0]
+                diag[1] -= wl.work[row, 1]
+                if mur is not None:
+                    diag[0] += wl.work[row, 2]
+                    diag[1] -= wl.work[row, 3]
+        diag[2] = max(diag[2], ch.overlap[c])
+    log.imp_n[0] = k
+    if rec is not None:
+        rec.n[0] = kr
+
+
+@_jit
+def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, ch, eg, wl, threaded):
+    """Accelerations at time t into b.acc (N, 2) and b.alpha (N,) for the positions ``s.xt`` and
+    velocities ``s.vp``, ``s.wp``, nothing committed (the start of a run; the caller has made room
+    for the rows). Returns DONE or EDGES_FULL."""
+    if not partition(pairs, walls, ch, eg):
+        return EDGES_FULL
+    kw = walls.s.shape[1]
+    open_logs(log, rec, pairs, kw, ch)
+    if threaded is None:
+        edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+        chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False, nbr, 0.0,
+                   pose, False)
+    else:
+        edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+        chunk_pass_threaded(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False,
+                            nbr, 0.0, pose, False)
+    merge_logs(log, rec, pairs, kw, ch, wl, mur)
+    return DONE
 
 
 @_jit
@@ -526,77 +969,60 @@ def elastic_energy(b, pose, normal, fric, pairs, walls):
 
 
 @_jit
-def drift_trial(b, dt, xt):
-    """Positions after a step, x + dt v + dt^2/2 a, into xt (N, 2): decided on before moving."""
-    x, v, acc = b.x, b.v, b.acc
-    for i in range(x.shape[0]):
-        xt[i, 0] = x[i, 0] + dt * (v[i, 0] + 0.5 * dt * acc[i, 0])
-        xt[i, 1] = x[i, 1] + dt * (v[i, 1] + 0.5 * dt * acc[i, 1])
-
-
-@_jit
-def kick_drift(b, dt, scratch):
-    """Half kick, move to the trial positions; predict the velocities at the new time (second
-    order) for the velocity-dependent forces: v(t) ~ v(t - dt/2) + dt/2 a(t - dt)."""
-    xt, vp, wp = scratch.xt, scratch.vp, scratch.wp
-    x, v, th, w, acc, alpha = b.x, b.v, b.th, b.w, b.acc, b.alpha
-    for i in range(x.shape[0]):
-        v[i, 0] += 0.5 * dt * acc[i, 0]
-        v[i, 1] += 0.5 * dt * acc[i, 1]
-        w[i] += 0.5 * dt * alpha[i]
-        vp[i, 0] = v[i, 0] + 0.5 * dt * acc[i, 0]
-        vp[i, 1] = v[i, 1] + 0.5 * dt * acc[i, 1]
-        wp[i] = w[i] + 0.5 * dt * alpha[i]
-        x[i, 0] = xt[i, 0]
-        x[i, 1] = xt[i, 1]
-        th[i] += dt * w[i]
-
-
-@_jit
-def kick(b, dt):
-    """The second half kick, with the new accelerations."""
-    v, w, acc, alpha = b.v, b.w, b.acc, b.alpha
-    for i in range(v.shape[0]):
-        v[i, 0] += 0.5 * dt * acc[i, 0]
-        v[i, 1] += 0.5 * dt * acc[i, 1]
-        w[i] += 0.5 * dt * alpha[i]
-
-
-@_jit
-def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch):
+def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch, ch, eg, wl,
+              threaded):
     """Up to ``n_steps`` velocity-Verlet steps; step k ends at time ``path.t[k]`` with the
     chamber at that row of ``path`` (the caller computes the times from a global step count, so
-    that how steps are split into calls never changes them).
+    that how steps are split into calls never changes them). ``threaded`` None: the chunks one
+    after the other in this thread; True: on numba's threads (the same results, bit for bit).
 
-    Each step: (1) neighbour upkeep: a trial drift, and a rebuild of the Verlet list and wall
-    candidates if a ball has moved half the skin; (2) half kick and drift; (3) the force terms at
-    the new time; (4) half kick. Returns (steps done, status). A step is never left half done: on
-    REBUILD_OVERFLOW (the pair list needs more room), WALLS_OVERFLOW (a ball has more wall
-    candidates than ``walls.s`` has columns), IMPACTS_FULL or CONTACTS_FULL the state is that
-    after the last completed step.
+    Each step: (1) the trial drift (half kick, drift: at the end of the previous step, or on entry)
+    and, if a ball has moved half the skin, a rebuild of the Verlet list and wall candidates;
+    (2) the force terms at the new time; (3) the second half kick, commit. Returns (steps done,
+    status). A step is never left half done: on REBUILD_OVERFLOW (the pair list needs more room),
+    WALLS_OVERFLOW (a ball has more wall candidates than ``walls.s`` has columns), EDGES_FULL (more
+    edge pairs than ``eg`` holds), IMPACTS_FULL or CONTACTS_FULL the committed state is that after
+    the last completed step.
     """
     limit2 = (0.5 * nbr.skin) ** 2
     n = b.x.shape[0]
-    room = n * walls.s.shape[1]
+    kw = walls.s.shape[1]
+    room = n * kw
+    s = scratch
+    nch = ch.flag.shape[0]
+    if not partition(pairs, walls, ch, eg):
+        return 0, EDGES_FULL
+    if threaded is None:
+        trial_pass(dt, b, s, pose_at(path, 0), nbr, limit2, ch)
+    else:
+        trial_pass_threaded(dt, b, s, pose_at(path, 0), nbr, limit2, ch)
     for k in range(n_steps):
         pose = pose_at(path, k)
-        # 1. neighbour upkeep
-        drift_trial(b, dt, scratch.xt)
-        body_positions(scratch.xt, pose, nbr.xb)
-        if needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2):
-            status = rebuild(scratch.xt, b.r, nbr, pairs, walls, log.counters)
+        # 1. neighbour upkeep (the trial state is ready)
+        if ch.flag.any():
+            status = rebuild(b, s, nbr, pairs, walls, log.counters)
             if status != DONE:
                 return k, status
+            if not partition(pairs, walls, ch, eg):
+                return k, EDGES_FULL
         if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
             return k, IMPACTS_FULL
         if rec is not None:
             if rec.n[0] + pairs.start[n] + room > rec.rows.shape[0]:
                 return k, CONTACTS_FULL
-        # 2. half kick, drift
-        kick_drift(b, dt, scratch)
-        # 3. forces at the new time
-        compute_forces(path.t[k], dt, b, scratch.vp, scratch.wp, pose, gx, gy, normal, fric, mur,
-                       pairs, walls, log, rec)
-        # 4. half kick
-        kick(b, dt)
+        # 2. forces at the new time, 3. half kick and commit; then the next step's trial
+        open_logs(log, rec, pairs, kw, ch)
+        t, more = path.t[k], k + 1 < n_steps
+        nxt = pose_at(path, k + 1) if more else pose
+        if threaded is None:
+            if eg.start[nch] > 0:
+                edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+            for c in range(nch):
+                chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
+                           nbr, limit2, nxt, more)
+        else:
+            edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+            chunk_pass_threaded(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
+                                nbr, limit2, nxt, more)
+        merge_logs(log, rec, pairs, kw, ch, wl, mur)
     return n_steps, DONE
