@@ -790,13 +790,14 @@ def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec
 
 
 @_jit
-def trial(c, dt, b, s, pose, nbr, limit2, ch):
+def trial(c, dt, b, s, pose, ref, limit2, ch):
     """The next step's trial state of chunk c's balls (:class:`Scratch`): half kick, positions after
     the step, predicted velocities, body-frame positions at ``pose``; ``ch.flag[c]`` set if one has
-    moved more than sqrt(limit2) [m] from where the list was built (lab or chamber frame)."""
+    moved more than sqrt(limit2) [m] from where the list was built (lab or chamber frame). ``ref``:
+    the arrays (x_ref, xb, xb_ref) of :class:`Neighbours`."""
     x, v, w, acc, alpha = b.x, b.v, b.w, b.acc, b.alpha
     xt, vh, wh, vp, wp = s.xt, s.vh, s.wh, s.vp, s.wp
-    x_ref, xb, xb_ref = nbr.x_ref, nbr.xb, nbr.xb_ref
+    x_ref, xb, xb_ref = ref
     moved = False
     for i in range(ch.bounds[c], ch.bounds[c + 1]):
         vh[i, 0] = v[i, 0] + 0.5 * dt * acc[i, 0]
@@ -818,7 +819,7 @@ def trial(c, dt, b, s, pose, nbr, limit2, ch):
 
 
 @_jit
-def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, nbr,
+def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref,
                limit2, nxt, more):
     """Chunk c at time t: its balls' accelerations into b.acc (N, 2) and b.alpha (N,), each ball's
     force terms in the order of the serial loop (per-ball terms, the reactions of earlier chunks'
@@ -844,7 +845,7 @@ def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, lo
             x[i, 1] = xt[i, 1]
             th[i] += dt * wh[i]
     if step and more:
-        trial(c, dt, b, s, nxt, nbr, limit2, ch)
+        trial(c, dt, b, s, nxt, ref, limit2, ch)
 
 
 def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg):
@@ -852,16 +853,16 @@ def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg):
         ball_contacts(c, True, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg)
 
 
-def _chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, nbr, limit2,
+def _chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref, limit2,
                 nxt, more):
     for c in prange(ch.flag.shape[0]):
-        chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, nbr,
+        chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref,
                    limit2, nxt, more)
 
 
-def _trial_pass(dt, b, s, pose, nbr, limit2, ch):
+def _trial_pass(dt, b, s, pose, ref, limit2, ch):
     for c in prange(ch.flag.shape[0]):
-        trial(c, dt, b, s, pose, nbr, limit2, ch)
+        trial(c, dt, b, s, pose, ref, limit2, ch)
 
 
 # each pass compiled twice from the one source: serial (prange is range) and on numba's threads
@@ -924,15 +925,16 @@ def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, n
     if not partition(pairs, walls, ch, eg):
         return EDGES_FULL
     kw = walls.s.shape[1]
+    ref = (nbr.x_ref, nbr.xb, nbr.xb_ref)  # flat: a parallel loop takes tuples of arrays, not tuples of tuples
     open_logs(log, rec, pairs, kw, ch)
     if threaded is None:
         edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
-        chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False, nbr, 0.0,
+        chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False, ref, 0.0,
                    pose, False)
     else:
         edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
         chunk_pass_threaded(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False,
-                            nbr, 0.0, pose, False)
+                            ref, 0.0, pose, False)
     merge_logs(log, rec, pairs, kw, ch, wl, mur)
     return DONE
 
@@ -985,6 +987,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     the last completed step.
     """
     limit2 = (0.5 * nbr.skin) ** 2
+    ref = (nbr.x_ref, nbr.xb, nbr.xb_ref)  # flat: a parallel loop takes tuples of arrays, not tuples of tuples
     n = b.x.shape[0]
     kw = walls.s.shape[1]
     room = n * kw
@@ -993,9 +996,9 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     if not partition(pairs, walls, ch, eg):
         return 0, EDGES_FULL
     if threaded is None:
-        trial_pass(dt, b, s, pose_at(path, 0), nbr, limit2, ch)
+        trial_pass(dt, b, s, pose_at(path, 0), ref, limit2, ch)
     else:
-        trial_pass_threaded(dt, b, s, pose_at(path, 0), nbr, limit2, ch)
+        trial_pass_threaded(dt, b, s, pose_at(path, 0), ref, limit2, ch)
     for k in range(n_steps):
         pose = pose_at(path, k)
         # 1. neighbour upkeep (the trial state is ready)
@@ -1019,10 +1022,10 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
                 edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
             for c in range(nch):
                 chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
-                           nbr, limit2, nxt, more)
+                           ref, limit2, nxt, more)
         else:
             edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
             chunk_pass_threaded(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
-                                nbr, limit2, nxt, more)
+                                ref, limit2, nxt, more)
         merge_logs(log, rec, pairs, kw, ch, wl, mur)
     return n_steps, DONE

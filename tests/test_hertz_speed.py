@@ -1,0 +1,92 @@
+"""The Hertz backend's fast paths against its reference paths: the binned neighbour build against
+all pairs, a renumbered run against an unrenumbered one mapped back, threads against one thread."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import drumsim
+from drumsim.backends import hertz_kernels as k
+
+
+def bed(duration=0.01, **options):
+    """A settled hexagonal barrel (scene ball order) run on for ``duration`` s with the options."""
+    scene = drumsim.load_scene("hexagonal_barrel")
+    scene = dataclasses.replace(scene, initial=drumsim.InitialState(settle_time=0.01))
+    return drumsim.run(scene, duration=duration, frame_dt=duration / 4, progress=False, options=options)
+
+
+def pair_set(start, nbj):
+    return {(i, int(j)) for i in range(len(start) - 1) for j in nbj[start[i]:start[i + 1]]}
+
+
+@pytest.mark.parametrize("spread", [1e-6, 0.01, 1.0, 50.0])
+def test_binned_build_lists_the_brute_force_pairs_at_any_spread(spread):
+    """From one cell to the widened-cell case (a box wider than 4 N + 64 cells of the cut-off)."""
+    rng = np.random.default_rng(7)
+    n = 300
+    x = rng.uniform(-spread, spread, (n, 2))
+    x[:50] = x[0] + rng.uniform(-0.004, 0.004, (50, 2))  # a cluster in contact, wherever the rest lie
+    r = rng.uniform(0.001, 0.003, n)
+    lists = []
+    for build in (k.build_pairs_cells, k.build_pairs_brute):
+        start, nbj = np.zeros(n + 1, np.int64), np.zeros(n * n, np.int64)
+        assert build(x, r, 0.0005, start, nbj) >= 0
+        for i in range(n):  # rows sorted by j: the carry-over of history merges on that
+            assert np.all(np.diff(nbj[start[i]:start[i + 1]]) > 0)
+        lists.append(pair_set(start, nbj))
+    assert lists[0] == lists[1] and len(lists[0]) >= 49
+
+
+def test_binned_build_reports_the_room_it_needs():
+    rng = np.random.default_rng(1)
+    x, r = rng.uniform(-0.01, 0.01, (100, 2)), np.full(100, 0.002)
+    start, small = np.zeros(101, np.int64), np.zeros(5, np.int64)
+    need = -k.build_pairs_cells(x, r, 0.0, start, small)
+    full = np.zeros(need, np.int64)
+    assert k.build_pairs_cells(x, r, 0.0, start, full) == need
+
+
+def test_renumbered_run_is_the_unrenumbered_run_mapped_back():
+    plain = bed(sort_every=0)
+    sorted_ = bed(sort_every=1)  # renumber at every rebuild
+    assert plain.meta["renumberings"] == 0 and sorted_.meta["renumberings"] >= 3
+    assert plain.meta["neighbor_rebuilds"] == sorted_.meta["neighbor_rebuilds"]
+    # round-off only: the forces on a ball are summed in another order (1e-15 relative a step);
+    # 1e-9 m (1e-6 of a radius) leaves room for its growth over the 0.01 s of collisions
+    np.testing.assert_allclose(sorted_.positions, plain.positions, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sorted_.spins, plain.spins, rtol=1e-6, atol=1e-6)
+    a, b = plain.impacts, sorted_.impacts
+    assert len(a) == len(b)  # the same contacts begin, recorded in the scene's numbering
+    np.testing.assert_array_equal(a.i, b.i)
+    np.testing.assert_array_equal(a.j, b.j)
+    np.testing.assert_array_equal(a.kind, b.kind)
+
+
+def assert_bit_identical(a, b):
+    for name in ("positions", "velocities", "spins", "elastic_energy", "chamber_work", "chamber_torque"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in ("time", "i", "j", "kind", "normal_speed", "position"):
+        np.testing.assert_array_equal(getattr(a.impacts, name), getattr(b.impacts, name), err_msg=name)
+
+
+def test_the_split_into_chunks_gives_the_one_chunk_run_bit_for_bit(monkeypatch):
+    """The threads' algorithm (chunks, edge pairs, the logs merged in order) with the chunks run in
+    turn in this thread: the same serial kernel, so cheap; the parallel region is tested below."""
+    from drumsim.backends.hertz import HertzBackend
+
+    one = bed(threads=1)
+    monkeypatch.setattr(HertzBackend, "_threaded", lambda self: (None, 0))
+    for threads in (2, 3, 5):
+        many = bed(threads=threads)
+        assert many.meta["threads"] == threads
+        assert_bit_identical(many, one)
+
+
+@pytest.mark.slow  # compiling the parallel kernels takes 1-2 CPU minutes
+def test_threads_give_the_one_thread_run_bit_for_bit():
+    one = bed(duration=0.004, threads=1)
+    for threads in (2, 3):  # 3: more chunks than numba has threads (2 on the test machines)
+        assert_bit_identical(bed(duration=0.004, threads=threads), one)
