@@ -3,6 +3,7 @@
     python comparisons/bench_hertz.py                 # N = 500, 2000, 8000
     python comparisons/bench_hertz.py --n 2000 --plot bench_hertz.png
     python comparisons/bench_hertz.py --n 2000 --vs /path/to/other/checkout --rounds 5
+    python comparisons/bench_hertz.py --n 2000 20000 50000 100000 --settle 0.005 --warm 0.002 --measure 0.003
 
 The drum of the bundled ``rolling`` scene is scaled (radius ~ sqrt(N)) at the same fill and ball
 size, so every N is a dense bed of the same depth-to-size ratio in the rolling regime. Each case
@@ -38,18 +39,20 @@ from drumsim.backends.hertz import HertzBackend  # noqa: E402
 from drumsim.initial import initial_balls  # noqa: E402
 
 
-def scaled_scene(n_target: int) -> drumsim.Scene:
+def scaled_scene(n_target: int, settle: float = 0.15) -> drumsim.Scene:
     base = drumsim.load_scene("rolling")
     n0 = base.n_balls
     radius = base.chamber.radius * math.sqrt(n_target / n0)
     chamber = dataclasses.replace(base.chamber, radius=radius)
-    return dataclasses.replace(base, chamber=chamber, initial=drumsim.InitialState(settle_time=0.15))
+    return dataclasses.replace(base, chamber=chamber, initial=drumsim.InitialState(settle_time=settle))
 
 
-def measure(n_target: int, warm: float, seconds: float, frame_dt: float = 0.002) -> dict:
-    scene = scaled_scene(n_target)
+def measure(n_target: int, warm: float, seconds: float, frame_dt: float = 0.002, settle: float = 0.15,
+            options: dict | None = None) -> dict:
+    scene = scaled_scene(n_target, settle)
     balls = initial_balls(scene, seed=0)
-    sim = HertzBackend(scene, balls)
+    known = {k: v for k, v in (options or {}).items() if k in HertzBackend.options}  # an older checkout lacks some
+    sim = HertzBackend(scene, balls, options=known or None)
     sim.settle(scene.initial.settle_duration)
     sim.advance(warm)
     sim.take_impacts()
@@ -75,6 +78,9 @@ def main() -> None:
     p.add_argument("--n", type=int, nargs="+", default=[500, 2000, 8000])
     p.add_argument("--warm", type=float, default=0.02, help="simulated seconds before timing")
     p.add_argument("--measure", type=float, default=0.02, help="simulated seconds timed")
+    p.add_argument("--settle", type=float, default=0.15, help="simulated seconds of settling (the scene's: 0.15)")
+    p.add_argument("--threads", type=int, default=1, help="the backend's option threads")
+    p.add_argument("--sort-every", type=int, default=None, help="the backend's option sort_every (default: its own)")
     p.add_argument("--plot", help="write a PNG of throughput against N")
     p.add_argument("--vs", help="another checkout to compare with, interleaved (see above)")
     p.add_argument("--rounds", type=int, default=5, help="rounds of A, B with --vs")
@@ -83,7 +89,10 @@ def main() -> None:
     args = p.parse_args()
     if args.vs:
         return compare(args)
-    rows = [measure(n, args.warm, args.measure) for n in args.n]
+    options = {"threads": args.threads}
+    if args.sort_every is not None:
+        options["sort_every"] = args.sort_every
+    rows = [measure(n, args.warm, args.measure, settle=args.settle, options=options) for n in args.n]
     if args.json:
         print(json.dumps(rows))
         return
@@ -96,6 +105,8 @@ def main() -> None:
         cost = lambda r: 1.0 / r["Mps/s"]
         slope = math.log((cost(b) * b["N"]) / (cost(a) * a["N"])) / math.log(b["N"] / a["N"])
         print(f"cost per step grows as N^{slope:.2f} from N = {a['N']} to {b['N']} (1.00 = linear)")
+        for r in rows[1:]:
+            print(f"cost per particle-step per CPU s at N = {r['N']}: {a['Mps/CPU s'] / r['Mps/CPU s']:.3f} x N = {a['N']}'s")
     if args.plot:
         import matplotlib
 
@@ -118,7 +129,10 @@ def main() -> None:
 def compare(args) -> None:
     """A (this checkout) against B (``--vs``), interleaved in fresh processes, per CPU second."""
     me = os.path.abspath(__file__)
-    common = ["--n", *map(str, args.n), "--warm", str(args.warm), "--measure", str(args.measure), "--json"]
+    common = ["--n", *map(str, args.n), "--warm", str(args.warm), "--measure", str(args.measure), "--json",
+              "--settle", str(args.settle), "--threads", str(args.threads)]
+    if args.sort_every is not None:
+        common += ["--sort-every", str(args.sort_every)]
     ratios: dict[int, list[float]] = {}
     with open("/proc/loadavg") as fh:
         load = fh.read().split()[:3]

@@ -215,7 +215,8 @@ def hertz_child(args) -> None:
     balls = InitialBalls(radii=r, species=np.zeros(n, np.int64), material=np.zeros(n, np.int64), masses=m,
                          inertias=sphere_inertia(m, r), positions=bed["x"][order], velocities=bed["v"][order],
                          spins=bed["w"][order])
-    options = {"threads": args.threads} if args.threads else None
+    # the thread count always given ('auto' would take 2 at N >= 8000); an older checkout has one
+    options = {"threads": args.threads} if "threads" in HertzBackend.options else None
     sim = HertzBackend(scene, balls, dt=deck_dt(), options=options)
     sim.advance(sim.dt)  # the kernel compiled (or loaded) and the first list built, outside the timing
     sim.take_impacts()
@@ -236,8 +237,7 @@ def time_hertz(bed: Path, radius: float, rot: float, threads: int, order: str, s
                checkout: str | None) -> dict[str, float]:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "--bed", str(bed), "--radius", repr(radius),
            "--rot", repr(rot), "--order", order, "--seed", str(seed)]
-    if threads > 1:
-        cmd += ["--threads", str(threads)]
+    cmd += ["--threads", str(threads)]
     if checkout:
         cmd += ["--checkout", checkout]
     out = subprocess.run(cmd, capture_output=True, text=True)
@@ -279,7 +279,7 @@ def main(argv=None) -> int:
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--bed", help=argparse.SUPPRESS)
     p.add_argument("--radius", type=float, help=argparse.SUPPRESS)
-    p.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
         hertz_child(args)
