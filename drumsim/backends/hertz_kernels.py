@@ -522,28 +522,20 @@ def partition(pairs, walls, ch, eg):
 # --- forces --------------------------------------------------------------------------------------
 
 
-@_jit
-def contact_force(xi, delta, vn, vt, rstar, mstar, estar, gamma, gstar, mu, dt, friction):
-    """Normal and tangential force [N] of one contact and its tangential spring [m] after the step
-    (``xi`` before it): the one place where the effect functions are put together, for ball-ball and
-    ball-wall contacts alike. The pair's E*, gamma, G*, mu (scalars: a helper with array or tuple
-    arguments costs their reference counting at every call). ``friction`` False (a constant of the
-    caller's specialisation, folded away): frictionless."""
-    n0 = hertz_stiffness(estar, rstar)
+@_jit_inline
+def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt):
+    """Normal and tangential force [N] of one contact between materials a and b, its history row
+    ``h[q]`` updated: the one place where the effect functions are put together, for ball-ball and
+    ball-wall contacts alike. ``fric`` None: frictionless (compiled out)."""
+    n0 = hertz_stiffness(normal.estar[a, b], rstar)
+    gamma = normal.gamma[a, b]
     fn = hertz_normal_force(delta, vn, n0, damping_coefficient(gamma, mstar, n0))
     ft = 0.0
-    if friction:
-        kt = mindlin_stiffness(gstar, rstar, delta)
-        ft, xi = tangential_force(xi + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt), mu, fn)
-    return fn, ft, xi
-
-
-@_jit
-def _tables(normal, fric):
-    """The pair tables (M, M) E*, gamma, G*, mu; without friction its two are stand-ins, never read."""
     if fric is not None:
-        return normal.estar, normal.gamma, fric.gstar, fric.mu
-    return normal.estar, normal.gamma, normal.estar, normal.gamma
+        kt = mindlin_stiffness(fric.gstar[a, b], rstar, delta)
+        ft, h[q, 0] = tangential_force(h[q, 0] + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt),
+                                       fric.mu[a, b], fn)
+    return fn, ft
 
 
 @_jit
@@ -614,7 +606,6 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
     v, w = s.vp, s.wp
     start, nbj, hist, on = pairs.start, pairs.j, pairs.h, pairs.on
     edge_q, edge_i, f, flags = eg.q, eg.i, eg.f, eg.flag
-    estar, gamma, gstar, mu = _tables(normal, fric)
     imp_n = ch.imp_n[c:c + 1]
     rec_n = ch.rec_n[c:c + 1]
     lo, hi = ch.bounds[c], ch.bounds[c + 1]
@@ -677,8 +668,7 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
             on[q] = 1
         a, cm = mat[i], mat[j]
         rstar = effective_radius(r[i], 1.0 / r[j])
-        fn, ft, hist[q, 0] = contact_force(hist[q, 0], delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), estar[a, cm],
-                                           gamma[a, cm], gstar[a, cm], mu[a, cm], dt, fric is not None)
+        fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, cm, normal, fric, dt)
         if rec is not None:
             _record_step(hist, q, t, first, fn, ft, dt)
         fx = fn * nx + ft * tx
@@ -719,7 +709,6 @@ def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec
     seg, conc, conv = walls.seg, walls.conc, walls.conv
     wn, ws, hist, on, surf_mat, surf_class = walls.n, walls.s, walls.h, walls.on, walls.surf_mat, walls.surf_class
     c_, s_, ox, oy, om, vcx, vcy = pose.c, pose.s, pose.ox, pose.oy, pose.om, pose.vx, pose.vy
-    estar, gamma, gstar, mu = _tables(normal, fric)
     kw = ws.shape[1]
     lo, hi = ch.bounds[c], ch.bounds[c + 1]
     direct = ch.flag.shape[0] == 1
@@ -756,8 +745,7 @@ def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec
                 record_impact(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
             a, cm = mat[i], surf_mat[sid]
             rstar = effective_radius(r[i], curv)
-            fn, ft, hist[row, 0] = contact_force(hist[row, 0], delta, vn, vt, rstar, m[i], estar[a, cm], gamma[a, cm],
-                                                 gstar[a, cm], mu[a, cm], dt, fric is not None)
+            fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, cm, normal, fric, dt)
             if rec is not None:
                 _record_step(hist, row, t, first, fn, ft, dt)
             fx = fn * nx + ft * tx
