@@ -332,7 +332,7 @@ def summarise(n: int, ranks: int, got: dict[str, list[dict]]) -> dict:
 def table(rows, args, load_before: str, load_after: str, version: str) -> str:
     head = (f"# python comparisons/bench_vs_lammps.py {' '.join(sys.argv[1:])}\n"
             f"# {time.strftime('%Y-%m-%d %H:%M')}, {platform.node()}, {os.cpu_count()} cores "
-            f"({_cpu_model()}), load average before {load_before}, after {load_after}\n"
+            f"({_cpu_model()}), load average before {load_before}, after {load_after}; drumsim {_commit()}\n"
             f"# LAMMPS: {version}; hertz ball order: {args.order}; {args.rot} s simulated per run, "
             f"dt {deck_dt():.4g} s; rounds interleaved hertz, LAMMPS\n"
             "# M particle-steps per CPU second / per wall second (medians over rounds); ratio hertz / LAMMPS: "
@@ -346,6 +346,15 @@ def table(rows, args, load_before: str, load_after: str, version: str) -> str:
                      f"{rc[0]:>7.2f} ({rc[1]:.2f}-{rc[2]:.2f}) {r['hertz_wall']:>13.3g} {r['lammps_wall']:>14.3g} "
                      f"{rw[0]:>7.2f} ({rw[1]:.2f}-{rw[2]:.2f}) {r['hertz_contacts']:>9.3f}, {r['lammps_contacts']:.3f}")
     return "\n".join(lines)
+
+
+def _commit() -> str:
+    """This checkout's commit (and '+' if its work tree differs from it)."""
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=HERE, capture_output=True, text=True).stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown commit"
+    return head + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
 
 
 def _cpu_model() -> str:
