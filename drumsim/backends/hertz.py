@@ -47,6 +47,10 @@ from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range
 #: (and never more than numba may start): below that the threads' start-up per step outweighs them
 AUTO_BALLS_PER_THREAD = 4000
 AUTO_THREADS_MAX = 2
+#: sort_every='auto': renumber at every AUTO_SORT_EVERY-th rebuild from AUTO_SORT_BALLS balls on;
+#: below, the balls' arrays stay in cache (the memory order cost 1.2x at N = 8000, 2.3x at 20 000)
+AUTO_SORT_EVERY = 20
+AUTO_SORT_BALLS = 4000
 
 #: The stable limit, as fractions of the contact time and the Rayleigh time.
 STABLE_CONTACT_FRACTION = 0.2
@@ -154,15 +158,18 @@ class HertzBackend(Backend):
             2000, "steps per call into the compiled kernel",
             whole_number(1, 10**9), "whole number >= 1"),
         "threads": BackendOption(
-            "auto", "threads for the force loop and the integration (results are bit-identical for any count); "
+            1, "threads for the force loop and the integration (results are bit-identical for any count; on a "
+            "loaded machine the per-step barriers cost more than the second core gives); "
             f"'auto': up to {AUTO_THREADS_MAX} of the processors numba may use, one per {AUTO_BALLS_PER_THREAD} balls "
             "(small scenes run faster on one)",
             lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1024),
             "'auto' or a whole number in [1, 1024]"),
         "sort_every": BackendOption(
-            20, "renumber the balls in cell order (neighbours in space close in memory) at every n-th "
-            "neighbour-list rebuild; 0: never (changes results at round-off only: the order of sums)",
-            whole_number(0, 10**9), "whole number >= 0"),
+            "auto", "renumber the balls in cell order (neighbours in space close in memory) at every n-th "
+            f"neighbour-list rebuild; 0: never; 'auto': {AUTO_SORT_EVERY} from {AUTO_SORT_BALLS} balls on, else never "
+            "(changes results at round-off only: the order of sums)",
+            lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 10**9),
+            "'auto' or a whole number >= 0"),
     }
 
     def __init__(self, scene: Scene, balls: InitialBalls, *, dt: float | None = None,
@@ -240,6 +247,7 @@ class HertzBackend(Backend):
         self._scratch = kern.Scratch(np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros((n, 2)), np.zeros(n))
         self._spare = None  # a Pairs that holds the old list while a new one is built (the list's capacity)
         self.threads = self._thread_count(opt["threads"], n)
+        self._sort_every = self._sort_count(opt["sort_every"], n)
         self._chunks = kern.make_chunks(n, kw, self.threads, max(1024, n // 4))
         self.counters = np.zeros(3, np.int64)  # rebuilds, listed pairs, renumberings
         self.diag = np.zeros(3)  # chamber work [J], angular impulse [N m s], max overlap / radius
@@ -433,7 +441,8 @@ class HertzBackend(Backend):
             self._spare = k.Pairs(np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, self._h)),
                                   np.zeros(cap, np.uint8))
         return k.Neighbours(self.skin, self.option_values["neighbor_search"] == "cells", self.x_ref, self.xb,
-                            self.xb_ref, self._spare, self.order, int(self.option_values["sort_every"]))
+                            self.xb_ref, self._spare, self.order,
+                            self._sort_every)
 
     def _chunk_data(self):
         """(Chunks, Edges, WallLog) for this thread count and the wall candidates' width."""
@@ -451,6 +460,13 @@ class HertzBackend(Backend):
         import numba
 
         return int(max(1, min(AUTO_THREADS_MAX, numba.config.NUMBA_NUM_THREADS, n // AUTO_BALLS_PER_THREAD)))
+
+    @staticmethod
+    def _sort_count(value, n: int) -> int:
+        """Rebuilds between renumberings for option ``sort_every`` (0: never; 'auto': AUTO_SORT_*)."""
+        if value != "auto":
+            return int(value)
+        return AUTO_SORT_EVERY if n >= AUTO_SORT_BALLS else 0
 
     def _threaded(self):
         """The kernels' ``threaded`` argument (None: the chunks in turn in this thread) and the numba
