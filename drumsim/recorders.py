@@ -112,6 +112,7 @@ class FrameRecorder(Recorder):
         "times": (), "chamber_angle": (), "chamber_offset": (2,), "chamber_angular_velocity": (),
         "chamber_velocity": (2,), "elastic_energy": (), "chamber_work": (), "chamber_angular_impulse": (),
         "kinetic_energy_translational": (), "kinetic_energy_rotational": (), "potential_energy": (),
+        "effect_work": (),
     }
 
     def __init__(self, fields: tuple[str, ...] | list[str] = tuple(BALL_FIELDS), every: float | None = None,
@@ -161,7 +162,7 @@ class FrameRecorder(Recorder):
                 raise RecorderError(f"FrameRecorder: the checkpoint has no {name} to continue")
             arr[:k0] = old
         for name in self.SERIES:
-            if name != "chamber_angular_impulse":
+            if name != "chamber_angular_impulse" and getattr(prev, name) is not None:  # (effect_work: newer)
                 self._series[name][:k0] = getattr(prev, name)
         # the earlier frames' cumulative angular impulse, from their mean torques
         self._series["chamber_angular_impulse"][:k0] = np.concatenate(
@@ -174,6 +175,7 @@ class FrameRecorder(Recorder):
         s["chamber_angular_velocity"][k], s["chamber_velocity"][k] = frame.chamber_angular_velocity, frame.chamber_velocity
         s["elastic_energy"][k], s["chamber_work"][k] = frame.elastic_energy, frame.chamber_work
         s["chamber_angular_impulse"][k] = frame.chamber_angular_impulse
+        s["effect_work"][k] = frame.effect_work
         (s["kinetic_energy_translational"][k], s["kinetic_energy_rotational"][k],
          s["potential_energy"][k]) = ball_energies(self._masses, self._inertias, self._g, frame.positions,
                                                    frame.velocities, frame.spins)

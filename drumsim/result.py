@@ -281,7 +281,7 @@ class Result:
     potential_energy: np.ndarray  # (F,) [J], gravity, 0 at the chamber centre's height at rest
     elastic_energy: np.ndarray  # (F,) [J], stored in contacts; NaN if the backend provides none
     chamber_work: np.ndarray  # (F,) [J], cumulative work done by the chamber on the balls
-    dissipated_energy: np.ndarray  # (F,) [J], cumulative: chamber_work - change of total energy
+    dissipated_energy: np.ndarray  # (F,) [J], cumulative: chamber_work + effect_work - change of total energy
     chamber_torque: np.ndarray  # (F,) [N m], torque of the balls on the chamber about its centre,
     #                              mean over the interval before each frame (0 at frame 0)
     impacts: Impacts = field(default_factory=Impacts.empty)
@@ -289,6 +289,9 @@ class Result:
     parts: PartTallies | None = None  # per-part tallies (None: not recorded, or no parts)
     meta: dict[str, Any] = field(default_factory=dict)
     contact_forces: ContactForces | None = None  # with the hertz option record_contact_forces
+    #: (F,) [J], cumulative work of the fluid and the fields (drag, electrostatic, magnetic) on the
+    #: balls; NaN without those effects (None: a result saved before it existed)
+    effect_work: np.ndarray | None = None
 
     @classmethod
     def from_trajectory(
@@ -298,7 +301,7 @@ class Result:
         chamber_work=None, chamber_angular_impulse=None, chamber_torque=None,
         kinetic_energy_translational=None, kinetic_energy_rotational=None, potential_energy=None,
         dissipated_energy=None, impacts=None, impact_histogram=None, parts=None, meta=None,
-        contact_forces=None,
+        contact_forces=None, effect_work=None,
     ) -> "Result":
         """A Result from arrays: a run's records, a test's construction, another code's dump.
 
@@ -312,7 +315,10 @@ class Result:
         * the chamber's pose and velocities: from ``scene.motion`` at ``times``, else NaN;
         * energies (F,) [J]: kinetic and potential from the frames (:func:`ball_energies`; gravity
           ``gravity`` (2,) [m/s^2], else the scene's if it has the 'gravity' effect, else none);
-          elastic NaN; chamber work NaN; dissipated = work - change of :func:`mechanical_energy`;
+          elastic NaN; chamber work NaN; effect work (F,) [J] (of drag, electrostatic, magnetic forces)
+          NaN; dissipated = chamber work + effect work (where given) - change of
+          :func:`mechanical_energy`: the energy lost in contacts (with drag, the fluid's share of
+          the losses is in the effect work, negative);
         * chamber torque (F,) [N m]: the mean over each frame interval of the cumulative
           ``chamber_angular_impulse`` (F,) [N m s] (0 at frame 0), else NaN;
         * impacts: none recorded (``Impacts.empty(min_speed=inf)``); the impact histogram is
@@ -366,10 +372,10 @@ class Result:
             potential_energy = pe if potential_energy is None else potential_energy
         ke_t, ke_r, pe = (series(a) for a in (kinetic_energy_translational, kinetic_energy_rotational,
                                              potential_energy))
-        elastic, work = series(elastic_energy), series(chamber_work)
+        elastic, work, fields_work = series(elastic_energy), series(chamber_work), series(effect_work)
         if dissipated_energy is None:
             total = mechanical_energy(ke_t, ke_r, pe, elastic)
-            dissipated_energy = work - (total - (total[0] if f else 0.0))
+            dissipated_energy = work + np.where(np.isnan(fields_work), 0.0, fields_work) - (total - (total[0] if f else 0.0))
         if chamber_torque is None:
             chamber_torque = np.full(f, math.nan)
             if chamber_angular_impulse is not None:
@@ -386,7 +392,7 @@ class Result:
                    kinetic_energy_rotational=ke_r, potential_energy=pe, elastic_energy=elastic,
                    chamber_work=work, dissipated_energy=series(dissipated_energy),
                    chamber_torque=series(chamber_torque), impacts=impacts, impact_histogram=impact_histogram,
-                   parts=parts, meta=meta, contact_forces=contact_forces)
+                   parts=parts, meta=meta, contact_forces=contact_forces, effect_work=fields_work)
 
     @property
     def n_frames(self) -> int:

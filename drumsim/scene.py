@@ -22,6 +22,8 @@ import numpy as np
 
 from . import units
 from .errors import SceneError, check_field_types
+from .fields import Drag, Electrostatics, Fluid, Magnetics
+from .fields import check_scene as check_fields
 from .materials import PRESETS, Material, PairOverride, PairProperties, pair_properties
 from .motion import STANDARD_GRAVITY, Motion
 from .units import Stated
@@ -173,6 +175,7 @@ class Ball:
     velocity: tuple[float, float] = (0.0, 0.0)  # m/s
     spin: float = 0.0  # rad/s, counter-clockwise positive
     radius: float | None = None  # m; None = the species' mean radius
+    charge: float | None = None  # C; None = the species' (electrostatic.charges)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _vec2(self.position, "ball position"))
@@ -368,6 +371,12 @@ class Scene:
     #: the machine preset (drumsim.machines) that built this scene, so that it saves in the
     #: machine's terms while it still describes the scene; no part of equality
     machine: Any = field(default=None, compare=False, repr=False)
+    #: what the balls move in and what acts on them from afar (drumsim.fields): the data of the
+    #: effects 'drag', 'electrostatic' and 'magnetic'
+    fluid: Fluid | None = None
+    drag: Drag = field(default_factory=Drag)
+    electrostatic: Electrostatics | None = None
+    magnetic: Magnetics | None = None
 
     def __post_init__(self) -> None:
         from .effects import EFFECTS
@@ -421,6 +430,7 @@ class Scene:
             if self.chamber.shape == "open":
                 raise _err("initial: an open chamber has no inside to fill; place balls explicitly")
             self._check_fill()
+        check_fields(self)
 
     # -- derived quantities (pure functions of the data) -------------------------------------
 

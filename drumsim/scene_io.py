@@ -14,10 +14,16 @@ each speed, size and amount in the process engineer's terms as well as in SI:
   ``media`` (the catalogue of :mod:`drumsim.media`); ``count``, ``fill``, ``fill_percent`` or
   ``mass`` [kg, in a chamber of ``length``];
 * ``[machine]``: a machine preset in its own terms (:mod:`drumsim.machines`), instead of
-  ``[chamber]``, ``[motion]`` and ``[[species]]``.
+  ``[chamber]``, ``[motion]`` and ``[[species]]``;
+* ``[fluid]`` (``preset`` = air | water | compound, or ``name``, ``density`` [kg/m^3],
+  ``viscosity`` [Pa s], ``relative_permittivity``; ``moves_with``), ``[drag]``,
+  ``[electrostatic]`` (``charges`` [C] per species, ``field`` [V/m], ``cutoff`` [m],
+  ``surface_charges`` [C/m^2], ``[electrostatic.charging]``) and ``[magnetic]``
+  (``susceptibility`` per species, ``field`` [T], ``gradient`` [T/m], ``[[magnetic.magnets]]``,
+  ``frame``, ``omega`` [rad/s] or ``rpm``, ``dipoles``, ``cutoff`` [m]): :mod:`drumsim.fields`.
 
-Writing gives each value as it was stated (``rpm = 30`` stays ``rpm = 30``) as long as that still
-gives the scene's SI value exactly; if the scene was changed since (a new radius under a Froude
+Writing gives each value as it was stated (``rpm = 30`` stays ``rpm = 30``, a preset fluid stays
+``preset = "water"``) as long as that still gives the scene's SI value exactly; if the scene was changed since (a new radius under a Froude
 number), the same key with the value recomputed, else the SI value. A scene built by a machine
 preset is written as its ``[machine]`` table while that table still builds exactly this scene.
 """
@@ -35,6 +41,7 @@ import numpy as np
 from . import media as media_catalogue
 from . import units
 from .errors import SceneError
+from .fields import FLUIDS, Charging, Drag, Electrostatics, Fluid, LineMagnet, Magnetics, fluid_preset
 from .materials import Material, PairOverride
 from .motion import (ROTATION_SPEED_KEYS, STANDARD_GRAVITY, Motion, Oscillation, Revolution, Rotation, Vibration,
                      _amplitude_from_gamma)
@@ -360,7 +367,7 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
     d = _take(data, "scene", {
         "name": True, "description": False, "effects": False, "gravity": False, "duration": False,
         "frame_dt": False, "chamber": False, "motion": False, "species": False, "materials": False,
-        "pairs": False, "initial": False, "machine": False,
+        "pairs": False, "initial": False, "machine": False, **{k: False for k in FIELD_TABLES},
     })
     effects = d.get("effects", None if "machine" in d else ("gravity", "contact", "friction"))
     if effects is not None and not isinstance(effects, (list, tuple)):
@@ -404,7 +411,7 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
             raise _err(f"pairs: materials {list(p.materials)} must name two materials")
     where = f"scene '{d['name']}'"
     scene = _construct(Scene, where, chamber=chamber, species=tuple(species), materials=materials, pairs=pairs,
-                       gravity=gravity, **{**top, "effects": top["effects"]})
+                       gravity=gravity, **{**top, "effects": top["effects"]}, **_fields_from(d))
     if "motion" not in d:
         return scene
     motion = _motion_from(d["motion"], chamber.radius, _scene_g(gravity), scene.mean_ball_radius)
@@ -419,10 +426,102 @@ def _machine_scene(d: dict[str, Any], top: dict[str, Any]) -> Scene:
         raise _err(f"scene: a [machine] table describes the chamber, its motion and its load; "
                    f"drop {', '.join(clash)} (or describe the scene without [machine])")
     machine = machine_from_dict(d["machine"])
+    fields = _fields_from(d)
     try:
-        return machine.scene(**top)
+        return _machine_with_fields(machine, top, fields)
     except SceneError as exc:
         raise _err(_within(f"machine '{machine.type}'", str(exc))) from None
+
+
+def _machine_with_fields(machine, top: dict[str, Any], fields: dict[str, Any]) -> Scene:
+    """The machine's scene with the scene file's fluid and fields (which a machine does not describe)."""
+    effects = top.get("effects")
+    plain = None if effects is None else tuple(e for e in effects if e not in FIELD_EFFECTS)
+    scene = machine.scene(**{**top, "effects": plain})
+    if not fields and effects == plain:
+        return scene
+    return dataclasses.replace(scene, effects=effects if effects is not None else scene.effects, **fields)
+
+
+# ---------------------------------------------------------------------------------------------
+# The fluid, charges and fields (drumsim.fields)
+
+FIELD_TABLES = ("fluid", "drag", "electrostatic", "magnetic")
+FIELD_EFFECTS = ("drag", "electrostatic", "magnetic")
+
+
+def _fields_from(d: dict[str, Any]) -> dict[str, Any]:
+    """The Scene arguments of the tables of :data:`FIELD_TABLES` that ``d`` holds."""
+    out: dict[str, Any] = {}
+    if "fluid" in d:
+        out["fluid"] = _fluid_from(d["fluid"])
+    if "drag" in d:
+        out["drag"] = _construct(Drag, "drag", **_take(d["drag"], "drag", _keys(Drag)))
+    if "electrostatic" in d:
+        t = dict(_take(d["electrostatic"], "electrostatic", _keys(Electrostatics)))
+        if "charging" in t:
+            t["charging"] = _construct(Charging, "electrostatic.charging",
+                                       **_take(t["charging"], "electrostatic.charging", _keys(Charging)))
+        out["electrostatic"] = _construct(Electrostatics, "electrostatic", **t)
+    if "magnetic" in d:
+        where = "magnetic"
+        t = dict(_take(d["magnetic"], where, {**_keys(Magnetics), "rpm": False}))
+        t["magnets"] = tuple(_construct(LineMagnet, f"{where}.magnets", **_take(m, f"{where}.magnets", _keys(LineMagnet)))
+                             for m in _as_list(t.get("magnets", []), f"{where}.magnets"))
+        if _one_of(t, where, ("omega", "rpm"), "omega (rad/s) or rpm (the field's own rotation)",
+                   required=False) == "rpm":
+            _finite(t["rpm"], f"{where}.rpm")
+            rpm = t.pop("rpm")  # as written (60 stays an int), to be saved back the same
+            t["omega"], t["stated"] = units.omega_from_rpm(rpm), (("omega", "rpm", rpm),)
+        out["magnetic"] = _construct(Magnetics, where, **t)
+    return out
+
+
+def _fluid_from(table: Any) -> Fluid:
+    keys = {f.name: False for f in dataclasses.fields(Fluid)}
+    t = dict(_take(table, "fluid", {"preset": False, **keys}))
+    if "preset" in t:
+        base = fluid_preset(t.pop("preset"))
+        given = {k: v for k, v in t.items() if k != "moves_with"}
+        values = {**vars_(base), **t}
+        if given:  # a preset with values changed is the user's own fluid: not the preset's source
+            values["source"] = t.get("source", "")
+        return _construct(Fluid, "fluid", **values)
+    missing = [k for k in ("name", "density", "viscosity") if k not in t]
+    if missing:
+        raise _err(f"fluid: missing key(s) {', '.join(missing)} (or give preset = one of {', '.join(FLUIDS)})")
+    return _construct(Fluid, "fluid", **t)
+
+
+def _fields_to(s: Scene) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    f = s.fluid
+    if f is not None:
+        base = FLUIDS.get(f.name)
+        if base is not None and dataclasses.replace(base, moves_with=f.moves_with) == f:
+            out["fluid"] = {"preset": f.name, **({"moves_with": f.moves_with} if f.moves_with != "lab" else {})}
+        else:
+            out["fluid"] = _drop_none({**vars_(f), "source": f.source or None})
+    if s.drag != Drag():
+        out["drag"] = vars_(s.drag)
+    el = s.electrostatic
+    if el is not None:
+        out["electrostatic"] = _drop_none({
+            "charges": dict(el.charges) or None, "field": list(el.field) if any(el.field) else None,
+            "cutoff": el.cutoff, "surface_charges": dict(el.surface_charges) or None,
+            "charging": None if el.charging is None else {**vars_(el.charging),
+                                                          "contact_potential": dict(el.charging.contact_potential)}})
+    mag = s.magnetic
+    if mag is not None:
+        rotation = _as_stated(mag, "omega", mag.omega, {"rpm": (units.omega_from_rpm, units.rpm_from_omega)})
+        key, value = rotation or ("omega", mag.omega)
+        out["magnetic"] = _drop_none({
+            "susceptibility": dict(mag.susceptibility), "field": list(mag.field),
+            "gradient": [list(r) for r in mag.gradient],
+            "magnets": [{"position": list(m.position), "moment": list(m.moment)} for m in mag.magnets],
+            "frame": mag.frame, key: value if (value or key == "rpm") else None, "phase": mag.phase or None,
+            "dipoles": mag.dipoles, "cutoff": mag.cutoff})
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -515,12 +614,13 @@ def scene_to_dict(s: Scene) -> dict[str, Any]:
     if s.machine is not None:
         top = dict(name=s.name, description=s.description, effects=s.effects, initial=s.initial,
                    duration=s.duration, frame_dt=s.frame_dt)
+        fields = dict(fluid=s.fluid, drag=s.drag, electrostatic=s.electrostatic, magnetic=s.magnetic)
         try:
-            same = s.machine.scene(**top) == s
+            same = _machine_with_fields(s.machine, top, fields) == s
         except SceneError:
             same = False
         if same:
-            out = {**_top_level(s), "machine": s.machine.to_dict()}
+            out = {**_top_level(s), "machine": s.machine.to_dict(), **_fields_to(s)}
             initial = _initial_to(s)
             if initial:
                 out["initial"] = initial
@@ -558,6 +658,7 @@ def scene_to_dict(s: Scene) -> dict[str, Any]:
     initial = _initial_to(s)
     if initial:
         out["initial"] = initial
+    out.update(_fields_to(s))
     return _plain(out)
 
 

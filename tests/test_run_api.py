@@ -195,9 +195,10 @@ def assert_same_run(a: Result, b: Result, rtol=0.0):
             continue
         assert x.shape == y.shape and x.dtype == y.dtype, name
         if rtol:
-            assert np.allclose(x, y, rtol=rtol, atol=rtol * max(1.0, np.abs(x).max(initial=0.0))), name
+            assert np.allclose(x, y, rtol=rtol, atol=rtol * max(1.0, np.nanmax(np.abs(x), initial=0.0)),
+                               equal_nan=True), name
         else:
-            assert np.array_equal(x, y), name
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name  # a quantity not provided is NaN
     for f in dataclasses.fields(Impacts):
         assert np.array_equal(getattr(a.impacts, f.name), getattr(b.impacts, f.name)), f.name
     for record in ("impact_histogram", "parts"):
@@ -223,6 +224,7 @@ def test_result_shapes_dtypes_and_values():
         "chamber_offset": (F, 2), "chamber_angular_velocity": (F,), "chamber_velocity": (F, 2),
         "kinetic_energy_translational": (F,), "kinetic_energy_rotational": (F,), "potential_energy": (F,),
         "elastic_energy": (F,), "chamber_work": (F,), "dissipated_energy": (F,), "chamber_torque": (F,),
+        "effect_work": (F,),
     }
     assert set(shapes) == set(ARRAYS)
     for name, shape in shapes.items():
@@ -683,7 +685,7 @@ def test_a_result_without_some_fields_round_trips(tmp_path):
 def test_memory_per_frame_is_stated():
     r = run_fake()
     n = r.n_balls
-    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * n * (2 + 2 + 1 + 1) + 8 * 13
+    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * n * (2 + 2 + 1 + 1) + 8 * 14  # 14 series (effect_work)
     assert r.meta["bytes_per_frame"]["ImpactRecorder"] == 4 * 3 * (31 + 1) + 8 * 3  # int32 counts, float energies
 
 
@@ -691,7 +693,7 @@ def test_streamed_frames_are_the_same_frames(tmp_path):
     whole = run_fake()
     folder = tmp_path / "frames"
     r = run_fake(recorders=[FrameRecorder(path=folder), ImpactRecorder()])
-    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * 13  # the frames are on disk
+    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * 14  # the frames are on disk
     for name in ("positions", "velocities", "angles", "spins"):
         arr = getattr(r, name)
         assert isinstance(arr, np.memmap) and not arr.flags.writeable, name

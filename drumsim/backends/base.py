@@ -73,13 +73,15 @@ OUTPUTS: dict[str, str] = {
                       "the chamber [N m s] (NaN if not)",
     "impacts": "take_impacts(): every contact as it begins, with its normal closing speed",
     "checkpoint": "state() and restore(): continue a run exactly where it stopped",
+    "effect_work": "Frame.effect_work: the cumulative work of the drag, electrostatic and magnetic forces on the "
+                   "balls [J] (NaN without those effects, or if not provided)",
 }
 
 
 @dataclass
 class Frame:
     """The state at one instant, lab frame, SI. Arrays are copies the backend will not touch.
-    The last three are outputs a backend may not provide (see :data:`OUTPUTS`): then NaN."""
+    The last four are outputs a backend may not provide (see :data:`OUTPUTS`): then NaN."""
 
     time: float  # s
     positions: np.ndarray  # (N, 2) [m]
@@ -93,6 +95,7 @@ class Frame:
     elastic_energy: float = math.nan  # J, stored in contacts now
     chamber_work: float = math.nan  # J, done by the chamber on the balls since t = 0
     chamber_angular_impulse: float = math.nan  # N m s, time integral since t = 0 of the balls' torque on the chamber
+    effect_work: float = math.nan  # J, done by the fluid and the fields (drag, electrostatic, magnetic) since t = 0
 
 
 class Backend(ABC):
@@ -183,8 +186,11 @@ def expected_impact_speed(scene: Scene, balls: InitialBalls) -> float:
     gravity plus the steady field of a revolving chamber (a planetary barrel's Omega^2 a)
     + the wall's peak speed (peak omega times the reach, plus the centre's peak speed: a
     vibration's A omega, a turret's Omega a) + the balls' initial speeds (including spin times
-    radius). At least 0.1 m/s: a chamber at rest still has balls that touch.
+    radius) + what electrostatic and magnetic forces can give (:func:`drumsim.fields.expected_speed`).
+    At least 0.1 m/s: a chamber at rest still has balls that touch.
     """
+    from ..fields import expected_speed
+
     geom = scene_geometry(scene)
     g = math.hypot(*scene.gravity) if "gravity" in scene.effects else 0.0
     g += scene.motion.peak_centripetal_acceleration()
@@ -203,4 +209,19 @@ def expected_impact_speed(scene: Scene, balls: InitialBalls) -> float:
     v0 = float(np.max(np.hypot(balls.velocities[:, 0], balls.velocities[:, 1])
                       + np.abs(balls.spins) * balls.radii)) if balls.n else 0.0
     v = v0 + math.sqrt(2.0 * g * height) + m.peak_angular_speed() * reach + m.peak_translation_speed()
+    if balls.n:
+        v += expected_speed(scene, balls.radii, balls.masses, balls.species, balls.positions)
     return max(v, 0.1)
+
+
+def drag_relaxation_time(scene: Scene, balls: InitialBalls, speed: float) -> float:
+    """The shortest relaxation time [s] of a ball's velocity under the scene's drag
+    (:func:`drumsim.effects.drag.relaxation_time` at ``speed`` [m/s] and at rest; inf without
+    drag): explicit steps must stay well below it."""
+    from ..effects.drag import DRAG_LAWS, relaxation_time
+
+    if "drag" not in scene.effects or balls.n == 0:
+        return math.inf
+    f = scene.fluid
+    return min(relaxation_time(float(m), float(r), f.density, f.viscosity, speed, DRAG_LAWS[scene.drag.law])
+               for m, r in zip(balls.masses, balls.radii))

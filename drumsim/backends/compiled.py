@@ -11,17 +11,31 @@ convex circles ``conv`` (K, 3), all in the chamber's body frame.
 from __future__ import annotations
 
 import math
+import time
+import types as pytypes
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 from .. import geometry
-from ..effects import contact, friction, rolling
+from ..effects import contact, drag, electrostatic, friction, magnetic, rolling
 
 jit = njit(cache=True, fastmath=False)
 #: for a small function called once per contact with tuples of arrays: inlined into its callers
 #: (numba IR), which measured 10-15 % faster at N = 2000 than a call (comparisons/bench_hertz.py)
 jit_inline = njit(cache=True, fastmath=False, inline="always")
+
+
+
+def jit_calling(law, *compiled):
+    """``law`` compiled, with the other laws of its module that it calls resolved to their
+    ``compiled`` copies (numba cannot call a plain Python function; the effect modules do not import
+    numba, so their functions are compiled here)."""
+    scope = dict(law.__globals__)
+    scope.update({c.py_func.__name__: c for c in compiled})
+    return jit(pytypes.FunctionType(law.__code__, scope, law.__name__, law.__defaults__, law.__closure__))
+
 
 segment_distance = jit(geometry.segment_distance)
 concave_distance = jit(geometry.concave_distance)
@@ -36,6 +50,27 @@ mindlin_stiffness = jit(friction.mindlin_stiffness)
 tangential_damping = jit(friction.tangential_damping)
 tangential_force = jit(friction.tangential_force)
 rolling_resistance_torque = jit(rolling.rolling_resistance_torque)
+hertz_max_overlap = jit(contact.hertz_max_overlap)
+reynolds_number = jit(drag.reynolds_number)
+drag_factor = jit(drag.drag_factor)
+drag_force = jit_calling(drag.drag_force, reynolds_number, drag_factor)
+rotational_drag_torque = jit(drag.rotational_drag_torque)
+fluid_motion = jit(drag.fluid_motion)
+displaced_mass = jit(drag.displaced_mass)
+added_mass = jit_calling(drag.added_mass, displaced_mass)
+fluid_force_power = jit(drag.fluid_force_power)
+stokes_number = jit(drag.stokes_number)
+lubricated_restitution = jit(drag.lubricated_restitution)
+coulomb_force = jit(electrostatic.coulomb_force)
+strip_field = jit(electrostatic.strip_field)
+line_charge_field = jit(electrostatic.line_charge_field)
+saturation_charge = jit(electrostatic.saturation_charge)
+condenser_transfer = jit(electrostatic.condenser_transfer)
+gap_potential = jit(electrostatic.gap_potential)
+line_magnet_field = jit(magnetic.line_magnet_field)
+gradient_force = jit(magnetic.gradient_force)
+dipole_force = jit(magnetic.dipole_force)
+moment_coefficient = jit(magnetic.moment_coefficient)
 body_from_lab = jit(geometry.body_from_lab)
 lab_from_body = jit(geometry.lab_from_body)
 rigid_point_velocity = jit(geometry.rigid_point_velocity)
@@ -102,3 +137,38 @@ def nearest_surface(px, py, seg, bounds, conc, conv):
         if d < best or (d == best and s < sid):
             best, sid = d, s
     return sid
+
+
+# --- a clock the kernels can read -------------------------------------------------------------
+
+#: the clock of :func:`cpu_clock_ns`: CPU time of the whole process (every thread), so that what a
+#: term costs is not inflated by the other jobs of a shared machine; None where Python has no
+#: clock_gettime (then the clock reads 0 and no shares are measured)
+CLOCK_ID = getattr(time, "CLOCK_PROCESS_CPUTIME_ID", None)
+
+
+@intrinsic
+def _clock_gettime_ns(typingctx):
+    """clock_gettime(CLOCK_ID) in ns, called by name (so that the kernels that read it still cache
+    on disk: a ctypes pointer would not); ~0.2 us a call."""
+    from llvmlite import ir
+    from numba.core import cgutils
+
+    def codegen(context, builder, signature, args):
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        if CLOCK_ID is None:
+            return ir.Constant(i64, 0)
+        ts = cgutils.alloca_once(builder, ir.LiteralStructType([i64, i64]))  # struct timespec
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i32, [i32, ts.type]), "clock_gettime")
+        builder.call(fn, [ir.Constant(i32, CLOCK_ID), ts])
+        sec = builder.load(cgutils.gep(builder, ts, 0, 0))
+        nsec = builder.load(cgutils.gep(builder, ts, 0, 1))
+        return builder.add(builder.mul(sec, ir.Constant(i64, 1_000_000_000)), nsec)
+
+    return types.int64(), codegen
+
+
+@jit
+def cpu_clock_ns():
+    """The process's CPU time [ns] (0 where unavailable): the kernels time their force terms with it."""
+    return _clock_gettime_ns()

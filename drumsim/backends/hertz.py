@@ -7,6 +7,10 @@ Model (each piece documented and cited where its formula lives):
   (:mod:`drumsim.effects.contact`); the force is clipped at zero;
 * tangential: Mindlin spring with Coulomb limit and per-contact history (:mod:`drumsim.effects.friction`);
 * rolling: constant directional torque (:mod:`drumsim.effects.rolling`), only if the scene asks;
+* drag, buoyancy, added mass, rotational drag, a lubricated restitution (:mod:`drumsim.effects.drag`),
+  electrostatic (:mod:`drumsim.effects.electrostatic`) and magnetic forces
+  (:mod:`drumsim.effects.magnetic`), only if the scene asks, through the compiled terms of
+  :mod:`drumsim.backends.field_kernels`;
 * walls: flat segments, the concave drum wall, convex obstacles and vertices, in the chamber's body
   frame, with the wall's own velocity in the relative velocity (:mod:`drumsim.geometry`);
 * time stepping: velocity Verlet (second order, symplectic), velocity-dependent forces evaluated with
@@ -15,7 +19,8 @@ Model (each piece documented and cited where its formula lives):
   O(N) per step), rebuilt when a ball has moved half the skin in the lab or the chamber frame;
   the all-pairs search stays as the reference (option ``neighbor_search = "brute"``).
 
-Time step: ``dt = min(dt_fraction t_c, rayleigh_fraction T_R)`` (defaults 0.02 and 0.2) with t_c the Hertz contact time at
+Time step: ``dt = min(dt_fraction t_c, rayleigh_fraction T_R, 0.1 tau_d)`` (defaults 0.02 and 0.2; tau_d the drag's
+relaxation time, with drag) with t_c the Hertz contact time at
 the highest expected impact speed (fall across the chamber + wall speed omega R + vibration speed
 A omega + the balls' initial speeds; ball-ball closing speed twice that) and T_R the Rayleigh time
 of the smallest ball. A user ``dt`` above ``min(0.2 t_c, 0.5 T_R)`` is refused: with fewer than five
@@ -30,16 +35,22 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..effects.contact import (damping_for_restitution, effective_mass, effective_radius,
-                               hertz_contact_time, rayleigh_time)
+                               hertz_contact_time, rayleigh_time, restitution_for_damping)
+from ..effects.drag import chamber_acceleration
 from ..errors import BackendError, SceneError, TimeStepError
 from ..initial import InitialBalls, scene_geometry
 from ..result import ContactForces, Impacts
 from ..scene import Scene
-from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range, whole_number
+from .base import (Backend, BackendOption, Frame, drag_relaxation_time, expected_impact_speed, in_range,
+                   whole_number)
 
-#: The stable limit, as fractions of the contact time and the Rayleigh time.
+#: The stable limit, as fractions of the contact time and the Rayleigh time (and of the drag's
+#: relaxation time: explicit drag on the predicted velocity is stable below 2 tau_d).
 STABLE_CONTACT_FRACTION = 0.2
 STABLE_RAYLEIGH_FRACTION = 0.5
+STABLE_DRAG_FRACTION = 0.5
+#: the automatic step's fraction of the drag's relaxation time (velocity error ~ dt / (2 tau_d))
+DRAG_STEP_FRACTION = 0.1
 
 _GAMMA_CACHE: dict[float, float] = {}
 
@@ -51,6 +62,23 @@ def _gamma(e: float) -> float:
 
         _GAMMA_CACHE[e] = damping_for_restitution(e, restitution_for_damping)
     return _GAMMA_CACHE[e]
+
+
+_LUBRICATION_TABLE: list = []
+
+
+def lubrication_table() -> tuple[np.ndarray, np.ndarray]:
+    """(e, gamma): the restitution of the clipped Hertz-Tsuji impact on a grid of gamma in
+    [0, 12] (step 0.02; e = 1 to below the least wet restitution, 0.01 at gamma 10.7), e
+    ascending, for a contact's damping from its lubricated restitution by interpolation (error
+    < 1e-4 in e). Computed once per process (~0.5 s)."""
+    if not _LUBRICATION_TABLE:
+        from .compiled import restitution_for_damping as compiled
+
+        gamma = np.linspace(12.0, 0.0, 601)
+        e = np.array([compiled(g) for g in gamma])
+        _LUBRICATION_TABLE.append((e, gamma))
+    return _LUBRICATION_TABLE[0]
 
 
 def time_step_limits(scene: Scene, balls: InitialBalls, impact_speed: float | None = None) -> dict[str, float]:
@@ -82,22 +110,25 @@ def time_step_limits(scene: Scene, balls: InitialBalls, impact_speed: float | No
         for sm in surface_materials:
             pair = scene.pair(ma.name, scene.materials[sm].name)
             t_c = min(t_c, hertz_contact_time(balls.masses[a], balls.radii[a], pair.effective_modulus, v_ball))
-    return {"contact_time": t_c, "rayleigh_time": t_r, "impact_speed": v_ball,
-            "dt_limit": min(STABLE_CONTACT_FRACTION * t_c, STABLE_RAYLEIGH_FRACTION * t_r)}
+    t_d = drag_relaxation_time(scene, balls, v_ball)
+    return {"contact_time": t_c, "rayleigh_time": t_r, "impact_speed": v_ball, "drag_time": t_d,
+            "dt_limit": min(STABLE_CONTACT_FRACTION * t_c, STABLE_RAYLEIGH_FRACTION * t_r, STABLE_DRAG_FRACTION * t_d)}
 
 
 def auto_time_step(limits: dict[str, float], options: dict[str, Any]) -> float:
-    """The automatic step [s]: min(dt_fraction t_c, rayleigh_fraction T_R) of :func:`time_step_limits`."""
-    return min(options["dt_fraction"] * limits["contact_time"], options["rayleigh_fraction"] * limits["rayleigh_time"])
+    """The automatic step [s]: min(dt_fraction t_c, rayleigh_fraction T_R, 0.1 tau_d) of :func:`time_step_limits`."""
+    return min(options["dt_fraction"] * limits["contact_time"], options["rayleigh_fraction"] * limits["rayleigh_time"],
+               DRAG_STEP_FRACTION * limits["drag_time"])
 
 
 class HertzBackend(Backend):
     """Explicit Hertz-Mindlin DEM (the reference backend)."""
 
     name: ClassVar[str] = "hertz"
-    supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling"})
+    supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling", "drag",
+                                                             "electrostatic", "magnetic"})
     provides: ClassVar[frozenset[str]] = frozenset({"elastic_energy", "chamber_work", "chamber_torque", "impacts",
-                                                    "checkpoint"})
+                                                    "checkpoint", "effect_work"})
     options: ClassVar[dict[str, BackendOption]] = {
         "dt_fraction": BackendOption(
             0.02, "time step as a fraction of the Hertz contact time at the highest expected impact speed "
@@ -131,6 +162,7 @@ class HertzBackend(Backend):
     def __init__(self, scene: Scene, balls: InitialBalls, *, dt: float | None = None,
                  options: dict[str, Any] | None = None) -> None:
         super().__init__(scene, balls, dt=dt, options=options)
+        from . import field_kernels
         from . import hertz_kernels as kern
 
         self._k = kern
@@ -140,8 +172,9 @@ class HertzBackend(Backend):
             raise TimeStepError(
                 f"dt {dt:.4g} s is above the stable limit {self.limits['dt_limit']:.4g} s of backend 'hertz' "
                 f"for this scene (allowed: 0 < dt <= min({STABLE_CONTACT_FRACTION} t_c, "
-                f"{STABLE_RAYLEIGH_FRACTION} T_R), Hertz contact time t_c = {self.limits['contact_time']:.4g} s "
-                f"at {self.limits['impact_speed']:.3g} m/s, Rayleigh time T_R = {self.limits['rayleigh_time']:.4g} s)")
+                f"{STABLE_RAYLEIGH_FRACTION} T_R, {STABLE_DRAG_FRACTION} tau_d), Hertz contact time t_c = "
+                f"{self.limits['contact_time']:.4g} s at {self.limits['impact_speed']:.3g} m/s, Rayleigh time T_R = "
+                f"{self.limits['rayleigh_time']:.4g} s, drag relaxation time tau_d = {self.limits['drag_time']:.4g} s)")
         self._dt = float(dt) if dt is not None else auto_time_step(self.limits, opt)
         effects = set(scene.effects)
         self._contact_on = "contact" in effects
@@ -160,7 +193,9 @@ class HertzBackend(Backend):
         self.acc = np.zeros((n, 2))
         self.alpha = np.zeros(n)
         self.r = balls.radii.astype(float)
-        self.m = balls.masses.astype(float)
+        # with added mass, the inertial mass m + m_a (drumsim.effects.drag): contacts and
+        # accelerations see it, the drag term keeps the weight at m g
+        self.m = balls.masses.astype(float) + field_kernels.added_masses(scene, self.r)
         self.inertia = balls.inertias.astype(float)
         self.mat = balls.material.astype(np.int64)
 
@@ -180,8 +215,21 @@ class HertzBackend(Backend):
         self.seg, self.conc, self.conv = geom.segments, geom.concave, geom.convex
         self.surf_mat, self.surf_class = geom.material, geom.surface_class
 
-        # neighbour lists and histories (H values a contact: the spring, and the recording's)
+        # the effects beyond contact; their per-ball arrays: charges self.q, susceptibilities
+        self._drag, self._elec, self._magn = field_kernels.build_terms(scene, balls, self._g, geom)
+        self._fields_on = any(t is not None for t in (self._drag, self._elec, self._magn))
+        self.q = self._elec.q if self._elec is not None else np.zeros(n)
+        self.chi = self._magn.chi if self._magn is not None else np.zeros(n)
+
+        # neighbour lists and histories (H values a contact: the spring, the recording's, and a
+        # lubricated contact's own damping)
         self._h = kern.HISTORY_RECORDING if self._recording else 1
+        self._lub = None
+        if "drag" in effects and scene.drag.lubrication:
+            e_table, g_table = lubrication_table()
+            e_dry = np.array([[scene.pair(a.name, b.name).restitution for b in mats] for a in mats]).reshape(nm, nm)
+            self._lub = kern.Lubrication(float(scene.fluid.viscosity), e_dry, e_table, g_table, self._h)
+            self._h += 1
         self.skin = opt["skin"] * float(self.r.min()) if n else 0.0
         cap = 8 * n + 64
         self.nb_start = np.zeros(n + 1, np.int64)
@@ -205,6 +253,7 @@ class HertzBackend(Backend):
         self.imp_n = np.zeros(1, np.int64)
         self.contacts = np.zeros((max(1024, 4 * n) if self._recording else 0, 8))
         self.contacts_n = np.zeros(1, np.int64)
+        self.clock = np.zeros(kern.TIMING_SLOTS, np.int64)  # CPU ns of each force term (hertz_kernels)
 
         # time = origin + k dt, k counted from the origin (-settle time, then 0): the step times
         # never depend on how the steps were split into kernel calls
@@ -240,6 +289,10 @@ class HertzBackend(Backend):
         self.diag[:2] = 0.0
         self.imp_n[0] = 0
         self.contacts_n[0] = 0
+        self.clock[:] = 0
+        for t in (self._drag, self._elec, self._magn):
+            if t is not None:
+                t.work[0] = 0.0
 
     def advance(self, t_end: float) -> None:
         self._step_to(t_end)
@@ -256,16 +309,23 @@ class HertzBackend(Backend):
                      chamber_offset=np.array([path.offx[0], path.offy[0]]),
                      chamber_angular_velocity=float(path.om[0]), chamber_velocity=np.array([path.vx[0], path.vy[0]]),
                      elastic_energy=float(e), chamber_work=float(self.diag[0]),
-                     chamber_angular_impulse=float(self.diag[1]))
+                     chamber_angular_impulse=float(self.diag[1]), effect_work=self._effect_work())
+
+    def _effect_work(self) -> float:
+        """The cumulative work [J] of the drag, electrostatic and magnetic forces (NaN without them)."""
+        terms = [t for t in (self._drag, self._elec, self._magn) if t is not None]
+        return float(sum(t.work[0] for t in terms)) if terms else math.nan
 
     def time_step_bounds(self) -> tuple[dict[str, float], float]:
         """The steps [s] each bound allows (the automatic dt is the smallest) and the impact speed
         [m/s] the contact time was taken at (:func:`drumsim.plan`)."""
         opt, lim = self.option_values, self.limits
-        return ({f"contact time: {opt['dt_fraction']:g} t_c (Hertz, at {lim['impact_speed']:.3g} m/s)":
-                 opt["dt_fraction"] * lim["contact_time"],
-                 f"Rayleigh: {opt['rayleigh_fraction']:g} T_R (smallest ball)": opt["rayleigh_fraction"] * lim["rayleigh_time"]},
-                lim["impact_speed"])
+        bounds = {f"contact time: {opt['dt_fraction']:g} t_c (Hertz, at {lim['impact_speed']:.3g} m/s)":
+                  opt["dt_fraction"] * lim["contact_time"],
+                  f"Rayleigh: {opt['rayleigh_fraction']:g} T_R (smallest ball)": opt["rayleigh_fraction"] * lim["rayleigh_time"]}
+        if math.isfinite(lim["drag_time"]):
+            bounds[f"drag: {DRAG_STEP_FRACTION:g} tau_d (relaxation time)"] = DRAG_STEP_FRACTION * lim["drag_time"]
+        return bounds, lim["impact_speed"]
 
     def take_impacts(self) -> Impacts:
         k = int(self.imp_n[0])
@@ -287,9 +347,13 @@ class HertzBackend(Backend):
                              tangential_impulse=rows[:, 7].copy())
 
     def meta(self) -> dict[str, Any]:
+        from .field_kernels import terms_meta
+
         return {
             "options": dict(self.option_values),
             "effects": list(self.scene.effects),
+            **self._cost_meta(),
+            **terms_meta(self.scene, self.balls, self._drag, self._elec, self._magn),
             "contact_model": "Hertz + Tsuji damping (gamma solved from e, clipped at 0) + Mindlin spring with"
                              " Coulomb limit on the spring, dashpot only while sticking"
                              " + constant directional rolling torque",
@@ -307,9 +371,30 @@ class HertzBackend(Backend):
     _STATE = ("x", "v", "th", "w", "acc", "alpha", "nb_start", "nb_j", "nb_h", "nb_on", "wc_n", "wc_s", "wc_h",
               "wc_on", "x_ref", "xb_ref", "counters", "diag")
 
+    def _cost_meta(self) -> dict[str, Any]:
+        """The effects the step evaluated and the share of its CPU time each took (from the
+        kernel's clock, every TIMING_STRIDE-th step)."""
+        k, c = self._k, self.clock
+        ran = [e for e in self.scene.effects if e in self.supported_effects]
+        out: dict[str, Any] = {"effects_ran": ran, "effect_cost_steps": int(c[k.T_SAMPLES])}
+        total = float(c[k.T_STEP])
+        if total <= 0.0:
+            return out
+        slots = {"gravity": k.T_GRAVITY, "drag": k.T_DRAG, "electrostatic": k.T_ELECTRIC, "magnetic": k.T_MAGNETIC,
+                 "contact": k.T_CONTACT}
+        share = {name: float(c[slot]) / total for name, slot in slots.items() if name in ran}
+        share["other"] = max(0.0, 1.0 - sum(share.values()))
+        out["effect_cost"] = share
+        out["effect_cost_note"] = ("share of the CPU time of a step (every %d-th step timed): contact includes "
+                                   "friction and rolling (one loop); other: integration, neighbour lists, the "
+                                   "initialisation of the sums without gravity" % k.TIMING_STRIDE)
+        return out
+
     def state(self) -> dict[str, np.ndarray]:
         out = {k: getattr(self, k).copy() for k in self._STATE}
         out["clock"] = np.array([self._origin, float(self._count), float(self._started), float(self._steps)])
+        out["charges"] = self.q.copy()
+        out["effect_work"] = np.array([t.work[0] if t is not None else 0.0 for t in (self._drag, self._elec, self._magn)])
         return out
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
@@ -327,6 +412,11 @@ class HertzBackend(Backend):
                                f"contact, this run {self._h} (record_contact_forces must be as it was)")
         self._origin, count, started, steps = state["clock"]
         self._count, self._started, self._steps = int(count), bool(started), int(steps)
+        if "charges" in state:  # in place: the electrostatic term holds this array
+            self.q[:] = state["charges"]
+            for t, w in zip((self._drag, self._elec, self._magn), state["effect_work"]):
+                if t is not None:
+                    t.work[0] = w
 
     # -- internals --------------------------------------------------------------------------
 
@@ -360,11 +450,13 @@ class HertzBackend(Backend):
         if self._pose_override is not None:
             a, ox, oy = self._pose_override
             z = np.zeros(len(t))
-            return k.Path(t, z + a, z + ox, z + oy, z, z.copy(), z.copy())
+            return k.Path(t, z + a, z + ox, z + oy, z, z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
         m = self.scene.motion
         off, vel = np.atleast_2d(m.offset(t)), np.atleast_2d(m.velocity(t))
+        al, ax, ay = chamber_acceleration(m, t)
         return k.Path(t, np.asarray(m.angle(t), float) + 0.0 * t, off[:, 0].copy(), off[:, 1].copy(),
-                      np.asarray(m.angular_velocity(t), float) + 0.0 * t, vel[:, 0].copy(), vel[:, 1].copy())
+                      np.asarray(m.angular_velocity(t), float) + 0.0 * t, vel[:, 0].copy(), vel[:, 1].copy(),
+                      al, ax, ay)
 
     def _neighbours(self):
         k = self._k
@@ -380,20 +472,25 @@ class HertzBackend(Backend):
         """Forces at the start, so that the first half kick has them."""
         self._started = True
         k = self._k
-        if not self._contact_on:
+        if not (self._contact_on or self._fields_on):
             self.acc[:] = self._g
             return
         path = self._path(np.array([self.time]))
         pose = k.pose_at(path, 0)
-        k.body_positions(self.x, pose, self.xb)
-        while True:
-            status = k.rebuild(self.x, self.r, self._neighbours(), self._pairs(), self._walls(), self.counters)
-            if status == k.DONE:
-                break
-            self._grow(status)
+        if self._contact_on:
+            k.body_positions(self.x, pose, self.xb)
+            while True:
+                status = k.rebuild(self.x, self.r, self._neighbours(), self._pairs(), self._walls(), self.counters)
+                if status == k.DONE:
+                    break
+                self._grow(status)
+        works = [t.work[0] for t in (self._drag, self._elec, self._magn) if t is not None]
         k.compute_forces(self.time, self._dt, self._balls(), self.v, self.w, pose, self._g[0], self._g[1],
-                         self._normal(), self._friction(), self.mur if self._rolling_on else None,
-                         self._pairs(), self._walls(), self._log(), self._record())
+                         self._normal() if self._contact_on else None, self._friction(),
+                         self.mur if self._rolling_on else None, self._pairs(), self._walls(), self._log(),
+                         self._record(), self._lub, self._drag, self._elec, self._magn, None, False)
+        for t, w in zip([t for t in (self._drag, self._elec, self._magn) if t is not None], works):
+            t.work[0] = w  # these forces start the first step; the work is counted by the steps
 
     def _grow(self, status: int) -> None:
         """More room after a kernel call stopped with ``status``."""
@@ -431,12 +528,13 @@ class HertzBackend(Backend):
             n = min(chunk, n_total)
             # step times from the global step count: origin + (count + 1..n) dt
             path = self._path(self._origin + self._dt * np.arange(self._count + 1, self._count + n + 1, dtype=float))
-            if not self._contact_on:
+            if not (self._contact_on or self._fields_on):
                 done, status = self._free_flight(n), k.DONE
             else:
-                done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1], self._normal(),
-                                           fric, mur, self._pairs(), self._walls(), self._neighbours(), self._log(),
-                                           self._record(), self._scratch)
+                done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1],
+                                           self._normal() if self._contact_on else None, fric, mur, self._pairs(),
+                                           self._walls(), self._neighbours(), self._log(), self._record(),
+                                           self._scratch, self._lub, self._drag, self._elec, self._magn, self.clock)
             self._count += done
             self._steps += done
             n_total -= done

@@ -22,19 +22,31 @@ H history values per contact:
   :mod:`drumsim.backends.compiled`), ``surf_mat``, ``surf_class``; per ball the candidates ``n``
   (N,), ``s`` (N, KW) surface ids, history ``h`` (N KW, H) (row i KW + q), ``on`` (N, KW);
 * :class:`Path`: the chamber at each step of a call, (n,) arrays: time ``t`` [s], ``ang`` [rad],
-  centre ``offx``, ``offy`` [m], ``om`` [rad/s], centre velocity ``vx``, ``vy`` [m/s].
+  centre ``offx``, ``offy`` [m], ``om`` [rad/s], centre velocity ``vx``, ``vy`` [m/s], angular
+  acceleration ``al`` [rad/s^2], centre acceleration ``ax``, ``ay`` [m/s^2];
+* the effects beyond contact (drag, electrostatic, magnetic): the tuples of
+  :mod:`drumsim.backends.field_kernels`, whose per-ball arrays (charges ``Electric.q``,
+  susceptibilities ``Magnetic.chi``) travel with the balls; :class:`Lubrication` for a contact
+  damping that comes from the fluid.
 
 History row of a contact: ``h[0]`` the tangential spring xi [m]; with contact-force recording also
 ``h[1]`` start time [s], ``h[2]`` peak normal force [N], ``h[3]`` normal impulse [N s],
-``h[4]`` tangential impulse [N s] (along t = (-n_y, n_x), n from j into i).
+``h[4]`` tangential impulse [N s] (along t = (-n_y, n_x), n from j into i); with a lubricated
+restitution, last, the contact's Tsuji damping gamma, fixed at first touch from its Stokes number.
 
-**Effects are compiled in or out.** Friction, rolling resistance and contact-force recording are
-arguments that are either their data or ``None``; numba compiles one specialisation per
+**Effects are compiled in or out.** Friction, rolling resistance, contact-force recording, the
+lubricated restitution, drag, electrostatic and magnetic forces, contact itself (``normal``), and
+the timing of the force terms (``clock``) are arguments that are either their data or ``None``; numba compiles one specialisation per
 combination and removes every ``if x is not None`` branch of an absent effect before typing it (a
 branch that survived would not compile: it reads fields of ``None``), so an effect that is off is
 never evaluated nor branched on. Each specialisation is cached on disk (tests/test_hertz_kernels.py
 checks that a fresh process compiles none again). New effects (body forces, pair forces) join the
-same way: one more argument, data or ``None``.
+same way: one more argument, data or ``None``, and one call in :func:`compute_forces`.
+
+**What each term costs.** With ``clock`` (an int64 array of :data:`TIMING_SLOTS`), every
+:data:`TIMING_STRIDE`-th step reads the process's CPU clock around each force term and the whole
+step (~0.2 us a reading, so ~0.03 % of a step at N = 2000 over the stride), for the shares of step
+time that ``result.meta['effect_cost']`` reports.
 """
 from __future__ import annotations
 
@@ -48,6 +60,7 @@ from .compiled import jit_inline as _jit_inline
 from .compiled import (
     body_from_lab,
     contact_lever,
+    cpu_clock_ns,
     damping_coefficient,
     effective_radius,
     hertz_elastic_energy,
@@ -58,10 +71,13 @@ from .compiled import (
     record_impact,
     rigid_point_velocity,
     rolling_resistance_torque,
+    stokes_number,
+    lubricated_restitution,
     surface_contact,
     tangential_damping,
     tangential_force,
 )
+from .field_kernels import added_mass_work, charge_contacts, drag_forces, electric_forces, magnetic_forces
 
 # status codes returned by run_steps
 DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL = 0, 1, 2, 3, 4
@@ -71,7 +87,7 @@ Normal = namedtuple("Normal", "estar gamma")
 Friction = namedtuple("Friction", "gstar mu")
 Pairs = namedtuple("Pairs", "start j h on")
 Walls = namedtuple("Walls", "seg conc conv surf_mat surf_class n s h on")
-Path = namedtuple("Path", "t ang offx offy om vx vy")
+Path = namedtuple("Path", "t ang offx offy om vx vy al ax ay")
 #: Verlet-list upkeep: skin [m], cells (bool: sorted bins, else all pairs), reference positions in
 #: the lab and body frames (N, 2), body-frame positions now (N, 2), a spare Pairs to build into
 Neighbours = namedtuple("Neighbours", "skin cells x_ref xb xb_ref spare")
@@ -84,16 +100,47 @@ Log = namedtuple("Log", "imp imp_n diag counters")
 ContactLog = namedtuple("ContactLog", "rows n")
 #: per-step scratch: trial positions xt (N, 2), predicted velocities vp (N, 2), spins wp (N,)
 Scratch = namedtuple("Scratch", "xt vp wp")
-#: the chamber at one instant: cos, sin of its angle, centre [m], angular velocity, centre velocity
-Pose = namedtuple("Pose", "c s ox oy om vx vy")
+#: the chamber at one instant: cos, sin of its angle, centre [m], angular velocity, centre velocity,
+#: angular acceleration, centre acceleration
+Pose = namedtuple("Pose", "c s ox oy om vx vy al ax ay")
+#: a contact damping from the fluid (drumsim.effects.drag, lubricated restitution): viscosity
+#: ``mu`` [Pa s], the dry restitution ``e_dry`` (M, M), the table ``e_table`` (ascending) ->
+#: ``gamma_table`` of Tsuji's damping for a restitution, the history column ``col`` that keeps it
+Lubrication = namedtuple("Lubrication", "mu e_dry e_table gamma_table col")
 
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
+
+#: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
+#: rolling), whole steps, and the number of steps timed
+T_GRAVITY, T_DRAG, T_ELECTRIC, T_MAGNETIC, T_CONTACT, T_STEP, T_SAMPLES = range(7)
+TIMING_SLOTS = 7
+TIMING_STRIDE = 64  # every 64th step is timed
 
 
 @_jit
 def pose_at(path, k):
     return Pose(math.cos(path.ang[k]), math.sin(path.ang[k]), path.offx[k], path.offy[k],
-                path.om[k], path.vx[k], path.vy[k])
+                path.om[k], path.vx[k], path.vy[k], path.al[k], path.ax[k], path.ay[k])
+
+
+@_jit
+def _start(clock, timed):
+    """The CPU clock [ns] if this step is timed, else 0."""
+    if clock is not None:
+        if timed:
+            return cpu_clock_ns()
+    return 0
+
+
+@_jit
+def _lap(clock, timed, slot, t0):
+    """Charge the CPU time since ``t0`` to ``clock[slot]`` (a timed step only); the clock now."""
+    if clock is not None:
+        if timed:
+            now = cpu_clock_ns()
+            clock[slot] += now - t0
+            return now
+    return t0
 
 
 # --- neighbour lists ---------------------------------------------------------------------------
@@ -300,12 +347,18 @@ def rebuild(x, r, nbr, pairs, walls, counters):
 
 
 @_jit_inline
-def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt):
+def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt, first, lub):
     """Normal and tangential force [N] of one contact between materials a and b, its history row
     ``h[q]`` updated: the one place where the effect functions are put together, for ball-ball and
-    ball-wall contacts alike. ``fric`` None: frictionless (compiled out)."""
+    ball-wall contacts alike. ``fric`` None: frictionless; ``lub`` None: the pair's own damping
+    (both compiled out). With ``lub`` the damping is the contact's own, set at its ``first`` step
+    from the restitution its Stokes number gives (:func:`wet_gamma`)."""
     n0 = hertz_stiffness(normal.estar[a, b], rstar)
     gamma = normal.gamma[a, b]
+    if lub is not None:
+        if first:
+            h[q, lub.col] = wet_gamma(lub, a, b, mstar, rstar, -vn)
+        gamma = h[q, lub.col]
     fn = hertz_normal_force(delta, vn, n0, damping_coefficient(gamma, mstar, n0))
     ft = 0.0
     if fric is not None:
@@ -313,6 +366,14 @@ def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt):
         ft, h[q, 0] = tangential_force(h[q, 0] + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt),
                                        fric.mu[a, b], fn)
     return fn, ft
+
+
+@_jit
+def wet_gamma(lub, a, b, mstar, rstar, speed):
+    """Tsuji damping for the lubricated restitution of an impact at closing ``speed`` [m/s]
+    (drumsim.effects.drag.lubricated_restitution), from the e -> gamma table."""
+    e = lubricated_restitution(lub.e_dry[a, b], stokes_number(mstar, max(speed, 0.0), rstar, lub.mu))
+    return np.interp(e, lub.e_table, lub.gamma_table)
 
 
 @_jit
@@ -356,7 +417,7 @@ def body_forces(b, gx, gy):
 
 
 @_jit
-def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec):
+def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec, lub):
     """Add the ball-ball contact forces [N] and torques [N m] at time t to b.acc and b.alpha,
     with the velocities v (N, 2) and spins w (N,) given (the step's prediction); update the
     pairs' history, record new contacts in ``log`` and, with ``rec``, finished ones."""
@@ -393,7 +454,8 @@ def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec):
                 record_impact(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
             a, c = mat[i], mat[j]
             rstar = effective_radius(r[i], 1.0 / r[j])
-            fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, c, normal, fric, dt)
+            fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, c, normal, fric, dt,
+                                   first, lub)
             if rec is not None:
                 _record_step(hist, q, t, first, fn, ft, dt)
             fx = fn * nx + ft * tx
@@ -414,7 +476,7 @@ def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec):
 
 
 @_jit
-def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec):
+def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec, lub):
     """Add the ball-wall contact forces and torques at time t (as :func:`ball_contacts`), in the
     chamber's body frame at ``pose``; the chamber's work and angular impulse go to ``log.diag``."""
     x, r, m, mat, inertia, acc, alpha = b.x, b.r, b.m, b.mat, b.inertia, b.acc, b.alpha
@@ -454,7 +516,7 @@ def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec):
                 record_impact(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
             a, c = mat[i], surf_mat[sid]
             rstar = effective_radius(r[i], curv)
-            fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, c, normal, fric, dt)
+            fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, c, normal, fric, dt, first, lub)
             if rec is not None:
                 _record_step(hist, row, t, first, fn, ft, dt)
             fx = fn * nx + ft * tx
@@ -486,12 +548,32 @@ def to_accelerations(b):
 
 
 @_jit
-def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec):
-    """Accelerations at time t into b.acc (N, 2) and b.alpha (N,): the force terms in turn."""
+def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, lub, drag, elec, magn,
+                   clock, timed):
+    """Accelerations at time t into b.acc (N, 2) and b.alpha (N,): the force terms in turn, each
+    compiled out when its argument is None (``normal`` None: no contacts). With ``clock`` and
+    ``timed``, each term's CPU time is added to its slot."""
+    t0 = _start(clock, timed)
     body_forces(b, gx, gy)
-    ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec)
-    wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec)
+    t0 = _lap(clock, timed, T_GRAVITY, t0)
+    if drag is not None:
+        drag_forces(b, v, w, pose, drag, dt)
+        t0 = _lap(clock, timed, T_DRAG, t0)
+    if elec is not None:
+        electric_forces(b, v, pose, elec, dt)
+        t0 = _lap(clock, timed, T_ELECTRIC, t0)
+    if magn is not None:
+        magnetic_forces(t, b, v, pose, magn, dt)
+        t0 = _lap(clock, timed, T_MAGNETIC, t0)
+    if normal is not None:
+        ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec, lub)
+        wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec, lub)
+        t0 = _lap(clock, timed, T_CONTACT, t0)
     to_accelerations(b)
+    if drag is not None:
+        if drag.added:
+            added_mass_work(b, v, drag, dt)
+            _lap(clock, timed, T_DRAG, t0)
 
 
 @_jit
@@ -563,14 +645,16 @@ def kick(b, dt):
 
 
 @_jit
-def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch):
+def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch, lub, drag, elec,
+              magn, clock):
     """Up to ``n_steps`` velocity-Verlet steps; step k ends at time ``path.t[k]`` with the
     chamber at that row of ``path`` (the caller computes the times from a global step count, so
     that how steps are split into calls never changes them).
 
     Each step: (1) neighbour upkeep: a trial drift, and a rebuild of the Verlet list and wall
     candidates if a ball has moved half the skin; (2) half kick and drift; (3) the force terms at
-    the new time; (4) half kick. Returns (steps done, status). A step is never left half done: on
+    the new time (and, with contact charging, the charge the new contacts exchange); (4) half kick.
+    Returns (steps done, status). A step is never left half done: on
     REBUILD_OVERFLOW (the pair list needs more room), WALLS_OVERFLOW (a ball has more wall
     candidates than ``walls.s`` has columns), IMPACTS_FULL or CONTACTS_FULL the state is that
     after the last completed step.
@@ -579,24 +663,37 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     n = b.x.shape[0]
     room = n * walls.s.shape[1]
     for k in range(n_steps):
+        timed = k % TIMING_STRIDE == 0
+        t_step = _start(clock, timed)
         pose = pose_at(path, k)
-        # 1. neighbour upkeep
         drift_trial(b, dt, scratch.xt)
-        body_positions(scratch.xt, pose, nbr.xb)
-        if needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2):
-            status = rebuild(scratch.xt, b.r, nbr, pairs, walls, log.counters)
-            if status != DONE:
-                return k, status
-        if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
-            return k, IMPACTS_FULL
-        if rec is not None:
-            if rec.n[0] + pairs.start[n] + room > rec.rows.shape[0]:
-                return k, CONTACTS_FULL
+        if normal is not None:
+            # 1. neighbour upkeep
+            body_positions(scratch.xt, pose, nbr.xb)
+            if needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2):
+                status = rebuild(scratch.xt, b.r, nbr, pairs, walls, log.counters)
+                if status != DONE:
+                    return k, status
+            if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
+                return k, IMPACTS_FULL
+            if rec is not None:
+                if rec.n[0] + pairs.start[n] + room > rec.rows.shape[0]:
+                    return k, CONTACTS_FULL
         # 2. half kick, drift
         kick_drift(b, dt, scratch)
         # 3. forces at the new time
+        first_row = log.imp_n[0]
         compute_forces(path.t[k], dt, b, scratch.vp, scratch.wp, pose, gx, gy, normal, fric, mur,
-                       pairs, walls, log, rec)
+                       pairs, walls, log, rec, lub, drag, elec, magn, clock, timed)
+        if elec is not None:
+            if elec.charging:
+                t0 = _start(clock, timed)
+                charge_contacts(log.imp, first_row, log.imp_n[0], b, pose, elec)
+                _lap(clock, timed, T_ELECTRIC, t0)
         # 4. half kick
         kick(b, dt)
+        _lap(clock, timed, T_STEP, t_step)
+        if clock is not None:
+            if timed:
+                clock[T_SAMPLES] += 1
     return n_steps, DONE

@@ -9,7 +9,11 @@ stiffness). What the adapter does, per step of ``dt``:
    analytic motion, ``(pose(t + dt) - pose_body) / dt``, so that pymunk's own integration lands
    on the analytic pose at the end of the step and contacts see the wall's velocity;
 2. rolling (if asked): a torque per ball from :func:`drumsim.effects.rolling.rolling_resistance_torque`
-   with the normal force of each contact from the previous step's impulse / dt;
+   with the normal force of each contact from the previous step's impulse / dt; drag, electrostatic
+   and magnetic forces (if asked): the compiled terms the Hertz backend uses
+   (:mod:`drumsim.backends.field_kernels`), evaluated at the positions the step will move the
+   balls to (x + h v: pymunk moves positions first, then applies forces to velocities, so this is
+   symplectic Euler) and the velocities before it, set as the bodies' forces and torques;
 3. ``space.step(dt)`` (``substeps`` times, dt / substeps each);
 4. the bodies' state and the arbiters read in bulk (``pymunk.batch``), only the fields needed,
    and reduced by one compiled kernel (:mod:`drumsim.backends.pymunk_kernels`): the chamber's
@@ -41,6 +45,7 @@ refused.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, ClassVar
 
 import numpy as np
@@ -49,12 +54,16 @@ from ..errors import TimeStepError
 from ..initial import InitialBalls, scene_geometry
 from ..result import Impacts
 from ..scene import Scene
-from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range, whole_number
+from .base import (Backend, BackendOption, Frame, drag_relaxation_time, expected_impact_speed, in_range,
+                   whole_number)
 
 #: A user dt is refused above this travel per step, in smallest radii: past one radius a ball's
 #: centre can cross a zero-thickness lifter or another ball within one step; half of that leaves
 #: room for the speed estimate being low by 2x.
 MAX_STEP_FRACTION = 0.5
+#: the automatic step's fraction of the drag's relaxation time, and the largest a user dt may take
+#: (explicit drag on the velocity before the step is stable below 2 tau_d)
+DRAG_STEP_FRACTION, MAX_DRAG_FRACTION = 0.1, 0.5
 
 
 # ---------------------------------------------------------------------------------------------
@@ -88,6 +97,42 @@ def fit_products(pairs: dict[tuple[str, str], float]) -> tuple[dict[str, float],
     return values, misses
 
 
+def _wet_restitution(scene: Scene, mats, e_pairs):
+    """A function of a pymunk arbiter at first contact: the lubricated restitution of
+    :func:`drumsim.effects.drag.lubricated_restitution` at its Stokes number (closing speed of the
+    bodies' centres along the normal, m* of the bodies, R* of the shapes: a segment of the wall
+    is flat)."""
+    import pymunk
+
+    from ..effects.drag import lubricated_restitution, stokes_number
+
+    mu = scene.fluid.viscosity
+    nm = len(mats)
+    e_dry = {}
+    for (a, b), e in e_pairs.items():
+        e_dry[a, b] = e_dry[b, a] = e
+
+    def key(shape):
+        c = shape.collision_type - 1
+        return ("w", c - nm) if c >= nm else ("b", c)
+
+    def wet(arbiter) -> float:
+        sa, sb = arbiter.shapes
+        ba, bb = sa.body, sb.body
+        n = arbiter.normal  # from a to b
+        dv = ba.velocity - bb.velocity
+        closing = max(0.0, dv.x * n.x + dv.y * n.y)
+        ra = sa.radius if isinstance(sa, pymunk.Circle) else 0.0
+        rb = sb.radius if isinstance(sb, pymunk.Circle) else 0.0
+        r_star = 1.0 / (1.0 / ra + 1.0 / rb) if ra and rb else (ra or rb)
+        ma = ba.mass if ba.body_type == ba.DYNAMIC else math.inf
+        mb = bb.mass if bb.body_type == bb.DYNAMIC else math.inf
+        m_star = 1.0 / (1.0 / ma + 1.0 / mb)
+        return lubricated_restitution(e_dry[key(sa), key(sb)], stokes_number(m_star, closing, r_star, mu))
+
+    return wet
+
+
 # ---------------------------------------------------------------------------------------------
 
 
@@ -95,9 +140,11 @@ class PymunkBackend(Backend):
     """Rigid balls, impulse contacts (pymunk 7 / Chipmunk2D), the chamber as one kinematic body."""
 
     name: ClassVar[str] = "pymunk"
-    supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling"})
+    supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling", "drag",
+                                                             "electrostatic", "magnetic"})
     #: no elastic_energy: contacts are rigid constraints, they store none
-    provides: ClassVar[frozenset[str]] = frozenset({"chamber_work", "chamber_torque", "impacts", "checkpoint"})
+    provides: ClassVar[frozenset[str]] = frozenset({"chamber_work", "chamber_torque", "impacts", "checkpoint",
+                                                    "effect_work"})
     options: ClassVar[dict[str, BackendOption]] = {
         "step_fraction": BackendOption(
             0.1, "automatic dt: largest travel per step at the expected top speed, in smallest radii "
@@ -138,7 +185,6 @@ class PymunkBackend(Backend):
         import pymunk
         import pymunk.batch as batch
 
-
         self._pm, self._batch = pymunk, batch
         opt = self.option_values
         n = balls.n
@@ -153,13 +199,20 @@ class PymunkBackend(Backend):
 
         # -- time step: no ball moves more than step_fraction r_min per step
         self.top_speed = expected_impact_speed(scene, balls)
-        self.dt_auto = min(opt["step_fraction"] * r_min / self.top_speed, scene.frame_dt)
+        self.drag_time = drag_relaxation_time(scene, balls, self.top_speed)
+        self.dt_auto = min(opt["step_fraction"] * r_min / self.top_speed, scene.frame_dt,
+                           DRAG_STEP_FRACTION * self.drag_time)
         dt_limit = MAX_STEP_FRACTION * r_min / self.top_speed
         if dt is not None and dt > dt_limit:
             raise TimeStepError(
                 f"dt {dt:.4g} s is above the tunnelling limit {dt_limit:.4g} s of backend 'pymunk' for this scene "
                 f"(allowed: 0 < dt <= {MAX_STEP_FRACTION} r_min / v_max = {MAX_STEP_FRACTION} x {r_min:.4g} m / "
                 f"{self.top_speed:.4g} m/s; pymunk has no swept collision)")
+        if dt is not None and dt > MAX_DRAG_FRACTION * self.drag_time:
+            raise TimeStepError(
+                f"dt {dt:.4g} s is above the drag limit {MAX_DRAG_FRACTION * self.drag_time:.4g} s of backend 'pymunk' "
+                f"for this scene (allowed: 0 < dt <= {MAX_DRAG_FRACTION} tau_d, tau_d = {self.drag_time:.4g} s the "
+                "relaxation time of the balls' velocity under drag: explicit drag is unstable beyond 2 tau_d)")
         self._dt = float(dt) if dt is not None else self.dt_auto
         self._sub = int(opt["substeps"])
         self._h = self._dt / self._sub  # one pymunk step
@@ -208,21 +261,31 @@ class PymunkBackend(Backend):
             return 1 + key[1] + (len(mats) if key[0] == "w" else 0)
 
         self.pair_handlers: dict[str, dict[str, float]] = {}
+        wet = _wet_restitution(scene, mats, e_pairs) if "drag" in effects and scene.drag.lubrication else None
         for p in sorted(set(e_miss) | set(mu_miss)):
             e_target, mu_target = e_pairs[p], mu_pairs[p]
             self.pair_handlers[f"{mats[p[0][1]].name}({p[0][0]})-{mats[p[1][1]].name}({p[1][0]})"] = {
                 "restitution": e_target, "friction": mu_target}
 
             def pre_solve(arbiter, space_, data, e=e_target, mu=mu_target):
-                arbiter.restitution = e
+                arbiter.restitution = wet(arbiter) if wet is not None and arbiter.is_first_contact else e
                 arbiter.friction = mu
 
             space.on_collision(ctype(p[0]), ctype(p[1]), pre_solve=pre_solve)
+        if wet is not None:  # every other pair: the restitution of the step a contact begins in (docstring)
+            def begin(arbiter, space_, data):
+                arbiter.restitution = wet(arbiter)
 
-        # -- balls, then the chamber (batch records follow this order)
+            space.on_collision(None, None, begin=begin)
+
+        # -- balls, then the chamber (batch records follow this order); with added mass the bodies
+        # carry the inertial mass m + m_a (drumsim.effects.drag), as on the Hertz backend
+        from .field_kernels import added_masses
+
+        self.m_inertial = balls.masses.astype(float) + added_masses(scene, self.r)
         self.bodies = []
         for k in range(n):
-            body = pymunk.Body(float(balls.masses[k]), float(balls.inertias[k]))  # I = 2/5 m r^2
+            body = pymunk.Body(float(self.m_inertial[k]), float(balls.inertias[k]))  # I = 2/5 m r^2
             body.position = tuple(balls.positions[k])
             body.velocity = tuple(balls.velocities[k])
             body.angular_velocity = float(balls.spins[k])
@@ -282,7 +345,7 @@ class PymunkBackend(Backend):
             self._acols = (lay[A.BODY_A_ID][0], lay[A.BODY_B_ID][0], lay[A.IS_FIRST_CONTACT][0], lay[A.NORMAL][0],
                            lay[A.TOTAL_IMPULSE][0] if self._rolling_on else 0)
             gx, gy = space.gravity
-            self._kern_balls = (balls.masses.astype(float), self.inertia, self.r, self.mat, float(gx), float(gy))
+            self._kern_balls = (self.m_inertial, self.inertia, self.r, self.mat, float(gx), float(gy))
             seg = np.ascontiguousarray(geom.segments, dtype=float).reshape(-1, 4)
             self._kern_geometry = (seg, segment_bounds(seg), np.ascontiguousarray(geom.concave, dtype=float),
                                    np.ascontiguousarray(geom.convex, dtype=float), geom.material.astype(np.int64),
@@ -305,6 +368,10 @@ class PymunkBackend(Backend):
         self._work = 0.0
         self._ang_impulse = 0.0
         self._pose_cache: tuple[int, np.ndarray] | None = None
+        self._fields = _FieldForces(self, geom) if any(e in effects for e in ("drag", "electrostatic", "magnetic")) \
+            else None
+        self._cost = np.zeros(6)  # CPU s of drag, electrostatic, magnetic, the pymunk step + its kernel, steps; count
+        self._pymunk_steps = 0
 
     # -- chamber shapes ----------------------------------------------------------------------
 
@@ -374,6 +441,9 @@ class PymunkBackend(Backend):
         self._time, self._steps, self._clock = 0.0, 0, 0
         self._work, self._ang_impulse = 0.0, 0.0
         self._imp_n[0] = 0
+        self._cost[:] = 0.0
+        if self._fields is not None:
+            self._fields.work = 0.0
         for body in self.bodies:  # ball angles count from t = 0
             body.angle = 0.0
 
@@ -405,7 +475,8 @@ class PymunkBackend(Backend):
             chamber_angle=float(m.angle(t)), chamber_offset=np.asarray(m.offset(t), dtype=float).copy(),
             chamber_angular_velocity=float(m.angular_velocity(t)),
             chamber_velocity=np.asarray(m.velocity(t), dtype=float).copy(),
-            chamber_work=self._work, chamber_angular_impulse=self._ang_impulse)
+            chamber_work=self._work, chamber_angular_impulse=self._ang_impulse,
+            effect_work=self._fields.work if self._fields is not None else math.nan)
 
     def time_step_bounds(self) -> tuple[dict[str, float], float]:
         """The steps [s] each bound allows (the automatic dt is the smallest) and the top speed [m/s]
@@ -459,7 +530,28 @@ class PymunkBackend(Backend):
             "shape_elasticity": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.elasticity.items()},
             "shape_friction": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.friction.items()},
             "pair_handlers": self.pair_handlers,
+            **self._cost_meta(),
+            **(self._fields.fk.terms_meta(self.scene, self.balls, *self._fields.terms) if self._fields is not None
+               else {}),
         }
+
+    def _cost_meta(self) -> dict[str, Any]:
+        """The effects the step evaluated and the share of its CPU time each took (every
+        TIMING_STRIDE-th pymunk step timed)."""
+        ran = [e for e in self.scene.effects if e in self.supported_effects]
+        c = self._cost
+        out: dict[str, Any] = {"effects_ran": ran, "effect_cost_steps": int(c[5])}
+        if c[4] <= 0.0:
+            return out
+        share = {name: float(c[slot] / c[4]) for slot, name in enumerate(("drag", "electrostatic", "magnetic"))
+                 if name in ran}
+        share["contact"] = float(c[3] / c[4])
+        share["other"] = max(0.0, 1.0 - sum(share.values()))
+        out["effect_cost"] = share
+        out["effect_cost_note"] = ("share of the CPU time of a step (every %d-th pymunk step timed): contact is "
+                                   "pymunk's step and the adapter's kernel (gravity, contact, friction, rolling); "
+                                   "other: the adapter's remaining Python" % TIMING_STRIDE)
+        return out
 
     def state(self) -> dict[str, np.ndarray]:
         """Ball and chamber state and counters; pymunk's cached (warm-start) impulses are not kept,
@@ -470,6 +562,9 @@ class PymunkBackend(Backend):
             "chamber": np.array([self.chamber.position.x, self.chamber.position.y, self.chamber.angle]),
             "torque": self._torque.copy(),
             "clock": np.array([self._time, float(self._steps), float(self._clock), self._work, self._ang_impulse]),
+            **({"charges": self._fields.elec.q.copy()} if self._fields is not None and self._fields.elec is not None
+               else {}),
+            **({"effect_work": np.array([self._fields.work])} if self._fields is not None else {}),
         }
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
@@ -485,6 +580,10 @@ class PymunkBackend(Backend):
         self._time, self._steps, self._clock = float(t), int(steps), int(clock)
         self._work, self._ang_impulse = float(work), float(ang)
         self._vel_prev = self._read_velocities()
+        if self._fields is not None:
+            if "charges" in state and self._fields.elec is not None:
+                self._fields.elec.q[:] = state["charges"]  # in place: the electrostatic term holds it
+            self._fields.work = float(state["effect_work"][0]) if "effect_work" in state else 0.0
 
     # -- stepping ----------------------------------------------------------------------------
 
@@ -533,26 +632,135 @@ class PymunkBackend(Backend):
         """One backend step: `substeps` pymunk steps, each reduced by the kernel. Written flat:
         its Python runs once per pymunk step."""
         space, batch, h, sub_n = self.space, self._batch, self._h, self._sub
-        kern, rolling = self._kern, self._rolling_on
+        kern, rolling, fields = self._kern, self._rolling_on, self._fields
         frombuffer, f64, u64 = np.frombuffer, np.float64, np.uint64
         bufb, bufa = self._buf_bodies, self._buf_arb
         for sub in range(sub_n):
+            t_sub = t_end - (sub_n - 1 - sub) * h
+            self._pymunk_steps += 1
+            timed = self._pymunk_steps % TIMING_STRIDE == 0
+            c0 = time.process_time() if timed else 0.0
             if rolling:
                 batch.set_space_bodies(space, self._torque_field, self._buf_torque)
+            if fields is not None:
+                fields.before(t_sub, h, self._cost if timed else None)
+            c1 = time.process_time() if timed else 0.0
             space.step(h)
-            if kern is None:
-                continue
-            bufb.clear()
-            batch.get_space_bodies(space, self._state_fields, bufb)
-            state = frombuffer(bufb.float_buf(), dtype=f64).reshape(-1, self._sstride)
-            bufa.clear()
-            batch.get_space_arbiters(space, self._arb_fields, bufa)
-            ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
-            af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
-            if len(self._imp) - self._imp_n[0] < len(ai):
-                self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
-            work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
-                             self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
-                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
-            self._work += work
-            self._ang_impulse += ang
+            first_row = int(self._imp_n[0])
+            if kern is not None:
+                bufb.clear()
+                batch.get_space_bodies(space, self._state_fields, bufb)
+                state = frombuffer(bufb.float_buf(), dtype=f64).reshape(-1, self._sstride)
+                bufa.clear()
+                batch.get_space_arbiters(space, self._arb_fields, bufa)
+                ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
+                af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
+                if len(self._imp) - self._imp_n[0] < len(ai):
+                    self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
+                work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
+                                 self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
+                                 t_sub, self._torque, self._imp, self._imp_n)
+                self._work += work
+                self._ang_impulse += ang
+            c2 = time.process_time() if timed else 0.0
+            if fields is not None:
+                fields.after(h, first_row)
+            if timed:
+                c3 = time.process_time()
+                self._cost[3] += c2 - c1
+                self._cost[4] += c3 - c0
+                self._cost[5] += 1
+
+
+#: every 64th step is timed for the shares of step time in ``meta['effect_cost']``
+TIMING_STRIDE = 64
+
+
+class _FieldForces:
+    """The drag, electrostatic and magnetic forces of a pymunk run, through the Hertz backend's
+    compiled terms (:mod:`drumsim.backends.field_kernels`; module docstring, step 2), and their
+    work on the balls."""
+
+    def __init__(self, backend: PymunkBackend, geom) -> None:
+        from ..effects.drag import chamber_acceleration
+        from . import field_kernels as fk
+        from .hertz_kernels import Balls, Pose
+
+        self.backend, self.fk, self.Pose, self.chamber_acceleration = backend, fk, Pose, chamber_acceleration
+        sc, n = backend.scene, backend.n
+        gx, gy = backend.space.gravity
+        self.g = (float(gx), float(gy))
+        self.terms = fk.build_terms(sc, backend.balls, self.g, geom)
+        self.drag, self.elec, self.magn = self.terms
+        z2 = np.zeros((n, 2))
+        self.balls = Balls(z2.copy(), z2.copy(), np.zeros(n), np.zeros(n), z2.copy(), np.zeros(n), backend.r,
+                           backend.m_inertial, backend.inertia, backend.mat)
+        self.m_a = fk.added_masses(sc, backend.r)
+        self.moving = self.drag is not None and self.drag.moving
+        self.rotational = self.drag is not None and self.drag.rotational
+        self.n = n
+        self.work = 0.0
+        self.before_v = np.zeros((n, 3))
+        self.forces = np.zeros((n + 1, 2))
+        self.torques = np.zeros(n + 1)
+        batch = backend._batch
+        self.buf_state, self.buf_force, self.buf_torque = batch.Buffer(), batch.Buffer(), batch.Buffer()
+        self.buf_force.set_float_buf(self.forces.ravel())
+        self.buf_torque.set_float_buf(self.torques)
+        B = batch.BodyFields
+        self.fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+        lay = batch.get_body_layout(self.fields)
+        self.cols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
+        self.pose = None
+
+    def _state(self) -> np.ndarray:
+        b = self.backend
+        self.buf_state.clear()
+        b._batch.get_space_bodies(b.space, self.fields, self.buf_state)
+        return np.frombuffer(self.buf_state.float_buf(), dtype=np.float64).reshape(self.n + 1, -1)[: self.n]
+
+    def before(self, t: float, h: float, cost: np.ndarray | None) -> None:
+        """Forces for the step of length h [s] ending at t [s] set on the bodies."""
+        b, fk, balls = self.backend, self.fk, self.balls
+        st = self._state()
+        op, ov, ow = self.cols
+        balls.v[:] = st[:, ov:ov + 2]
+        balls.w[:] = st[:, ow]
+        balls.x[:] = st[:, op:op + 2] + h * balls.v  # where the step moves them before it applies forces
+        self.before_v[:, :2], self.before_v[:, 2] = balls.v, balls.w
+        cx, cy, th, vx, vy, om = b._ch
+        al = ax = ay = 0.0
+        if self.moving:
+            a = self.chamber_acceleration(b.scene.motion, np.array([t]))
+            al, ax, ay = float(a[0][0]), float(a[1][0]), float(a[2][0])
+        pose = self.pose = self.Pose(math.cos(th), math.sin(th), cx, cy, om, vx, vy, al, ax, ay)
+        balls.acc[:] = 0.0
+        balls.alpha[:] = 0.0
+        for slot, term, call in ((0, self.drag, lambda: fk.drag_forces(balls, balls.v, balls.w, pose, self.drag, 0.0)),
+                                 (1, self.elec, lambda: fk.electric_forces(balls, balls.v, pose, self.elec, 0.0)),
+                                 (2, self.magn, lambda: fk.magnetic_forces(t, balls, balls.v, pose, self.magn, 0.0))):
+            if term is not None:
+                c = time.process_time() if cost is not None else 0.0
+                call()
+                if cost is not None:
+                    cost[slot] += time.process_time() - c
+        self.forces[: self.n] = balls.acc
+        b._batch.set_space_bodies(b.space, b._batch.BodyFields.FORCE, self.buf_force)
+        if self.rotational:
+            self.torques[: self.n] = b._torque[: self.n] + balls.alpha
+            b._batch.set_space_bodies(b.space, b._batch.BodyFields.TORQUE, self.buf_torque)
+        if b._kern is not None:  # the chamber's momentum balance (pymunk_kernels) must not count them as its own
+            b._vel_prev[: self.n, :2] += h * balls.acc / b.m_inertial[:, None]
+            b._vel_prev[: self.n, 2] += h * balls.alpha / b.inertia
+
+    def after(self, h: float, first_row: int) -> None:
+        """The step's work of the forces on the balls (with the step's mean velocities, so that
+        it is the kinetic energy they gave), and the charge the contacts begun in it exchanged."""
+        st = self._state()
+        _, ov, ow = self.cols
+        self.work += self.fk.step_work(self.balls.acc, self.balls.alpha, self.before_v, st[:, ov:ov + 2], st[:, ow],
+                                       self.m_a, self.g[0], self.g[1], h)
+        el = self.elec
+        if el is not None and el.charging:
+            b = self.backend
+            self.fk.charge_contacts(b._imp, first_row, int(b._imp_n[0]), self.balls, self.pose, el)

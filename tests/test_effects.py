@@ -1,0 +1,103 @@
+"""The effects beyond contact as a whole: compiled out when absent, changing nothing at zero
+strength, their cost reported, their bundled scenes running and drawn."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import drumsim
+from drumsim.effects import EFFECTS
+from drumsim.fields import Electrostatics, Fluid, LineMagnet, Magnetics
+from drumsim.testing import short
+
+FIELD_EFFECTS = ("drag", "electrostatic", "magnetic")
+NEW_SCENES = ("wet_barrel", "charged_media", "magnetic_finishing")
+
+
+def small_rolling():
+    scene = drumsim.load_scene("rolling")
+    return short(scene, settle=0.02)
+
+
+def test_effects_are_registered_with_their_modules():
+    import importlib
+
+    for name in FIELD_EFFECTS:
+        module = importlib.import_module(f"drumsim.effects.{EFFECTS[name].module}")
+        assert module.__doc__ and EFFECTS[name].summary
+        for backend in ("hertz", "pymunk"):
+            assert name in drumsim.get_backend(backend).supported_effects
+
+
+@pytest.mark.parametrize("extra", [
+    # drag in a vacuum (no density, no viscosity), and balls of no susceptibility in a field
+    dict(effects=("drag", "magnetic"), fluid=Fluid("vacuum", density=0.0, viscosity=0.0),
+         magnetic=Magnetics({"media": 0.0}, field=(0.02, 0.05), gradient=((1.0, 0.3), (0.3, -1.0)),
+                            magnets=(LineMagnet((0.0, -0.15), (0.0, 80.0)),), dipoles=True)),
+    # uncharged balls in a field, and no charged surface
+    dict(effects=("electrostatic",), electrostatic=Electrostatics(charges={"media": 0.0}, field=(1e5, -2e5))),
+], ids=["drag+magnetic", "electrostatic"])
+def test_an_effect_at_zero_strength_changes_nothing_on_hertz(extra):
+    """The bundled rolling drum with drag, electrostatic or magnetic forces at zero strength runs
+    bit-identically to the drum without them (the terms add exact zeros, and change no step)."""
+    base = small_rolling()
+    extra = dict(extra)
+    scene = dataclasses.replace(base, effects=base.effects + extra.pop("effects"), **extra)
+    a, b = (drumsim.run(s, duration=0.02, frame_dt=0.01, progress=False) for s in (base, scene))
+    assert a.meta["dt"] == b.meta["dt"]
+    for field in ("positions", "velocities", "angles", "spins", "chamber_work", "elastic_energy"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert np.all(b.effect_work == 0.0) and np.all(np.isnan(a.effect_work))
+
+
+def test_an_absent_effect_is_compiled_out():
+    """A scene without the effects passes None for them: the compiled step's signature says so,
+    one specialisation per set of effects (hertz_kernels' docstring)."""
+    from drumsim.backends import hertz_kernels as k
+
+    drumsim.run(small_rolling(), duration=0.001, frame_dt=0.001, progress=False)
+    sigs = [s for s in k.run_steps.signatures]
+    plain = [s for s in sigs if all(str(t) == "none" for t in s[-5:-1])]  # lub, drag, elec, magn
+    assert plain, sigs
+
+
+@pytest.mark.parametrize("name", NEW_SCENES)
+def test_bundled_effect_scenes_run_and_export_gifs(tmp_path, name):
+    """Each new bundled scene runs (hertz, briefly) with every effect it lists, says what each cost,
+    keeps its energy books, and draws a GIF."""
+    from PIL import Image
+
+    scene = short(drumsim.load_scene(name), settle=0.01)
+    res = drumsim.run(scene, duration=0.01, frame_dt=0.005, progress=False)
+    meta = res.meta
+    assert meta["effects_ran"] == list(scene.effects)
+    cost = meta["effect_cost"]
+    assert set(cost) == {e for e in scene.effects if e in ("gravity", "contact", *FIELD_EFFECTS)} | {"other"}
+    assert all(v >= 0.0 for v in cost.values()) and sum(cost.values()) == pytest.approx(1.0)
+    assert all(cost[e] > 0.0 for e in scene.effects if e in FIELD_EFFECTS)
+    assert np.all(np.isfinite(res.effect_work))
+    path = drumsim.export_gif(res, tmp_path / f"{name}.gif", size=(120, 120))
+    with Image.open(path) as im:
+        assert im.n_frames == res.n_frames
+
+
+def test_pymunk_reports_the_cost_of_each_effect():
+    scene = short(drumsim.load_scene("magnetic_finishing"), settle=0.01)
+    res = drumsim.run(scene, backend="pymunk", duration=0.05, frame_dt=0.01, progress=False)
+    cost = res.meta["effect_cost"]
+    assert {"drag", "magnetic", "contact", "other"} == set(cost)
+    assert sum(cost.values()) == pytest.approx(1.0) and min(cost.values()) >= 0.0
+
+
+def test_effect_work_survives_a_checkpoint(tmp_path):
+    """A run interrupted at a checkpoint and resumed gives the charges and the effects' work of
+    the run straight through."""
+    scene = short(drumsim.load_scene("charged_media"), settle=0.01)
+    whole = drumsim.run(scene, duration=0.004, frame_dt=0.002, progress=False)
+    part = drumsim.run(scene, duration=0.002, frame_dt=0.002, progress=False, checkpoint=tmp_path / "c.npz")
+    resumed = drumsim.run(resume=tmp_path / "c.npz", duration=0.004, progress=False)
+    assert part.n_frames == 2
+    np.testing.assert_array_equal(resumed.effect_work, whole.effect_work)
+    assert resumed.meta["electrostatic"]["final_charges"] == whole.meta["electrostatic"]["final_charges"]
