@@ -95,12 +95,15 @@ def added_mass_work(b, v, drag, dt):
 
 
 @jit
-def cell_list(x, cell):
-    """Balls binned in square cells of side >= ``cell`` [m] over their bounding box (counting
-    sort). Returns (order, starts, x0, y0, side, ncx, ncy): ``order`` (N,) ball indices cell by
-    cell, ``starts`` (ncx ncy + 1,) each cell's first row, the box's corner [m], the side [m] and
-    the cell counts along x and y. The side grows past
-    ``cell`` if the box would need more than 4 N + 64 cells (balls far apart)."""
+def cell_list(x, cutoff):
+    """Balls binned in square cells of side >= ``cutoff`` / 2 [m] over their bounding box
+    (counting sort): every pair closer than ``cutoff`` is found in the cells within ``reach`` of
+    each other (5 x 5 cells, 6.25 cutoff^2 to search where cells of the cut-off's side need 9).
+    Returns (order, starts, x0, y0, side, ncx, ncy, reach): ``order`` (N,) ball indices cell by
+    cell, ``starts`` (ncx ncy + 1,) each cell's first row, the box's corner [m], the side [m], the
+    cell counts along x and y, and the reach in cells. The side grows if the box would need more
+    than 4 N + 64 cells (balls far apart)."""
+    cell = 0.5 * cutoff
     n = x.shape[0]
     x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
     for i in range(n):
@@ -123,7 +126,7 @@ def cell_list(x, cell):
     for i in range(n):
         order[fill[key[i]]] = i
         fill[key[i]] += 1
-    return order, starts, x0, y0, side, ncx, ncy
+    return order, starts, x0, y0, side, ncx, ncy, int(math.ceil(cutoff / side))
 
 
 # --- electrostatic -------------------------------------------------------------------------------
@@ -159,17 +162,18 @@ def electric_forces(b, v, pose, el, dt):
     cells = el.cutoff > 0.0
     rc2 = el.cutoff * el.cutoff
     if cells:
-        order, starts, x0, y0, side, ncx, ncy = cell_list(x, el.cutoff)
+        order, starts, x0, y0, side, ncx, ncy, reach = cell_list(x, el.cutoff)
     else:
-        order, starts, x0, y0, side, ncx, ncy = np.empty(0, np.int64), np.zeros(1, np.int64), 0.0, 0.0, 1.0, 0, 0
+        order, starts = np.empty(0, np.int64), np.zeros(1, np.int64)
+        x0, y0, side, ncx, ncy, reach = 0.0, 0.0, 1.0, 0, 0, 0
     for i in range(n):
         fx = fy = 0.0
         if q[i] != 0.0:
             if cells:
                 cx = min(int((x[i, 0] - x0) / side), ncx - 1)
                 cy = min(int((x[i, 1] - y0) / side), ncy - 1)
-                for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
-                    for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
+                for gy in range(max(cy - reach, 0), min(cy + reach + 1, ncy)):
+                    for gx in range(max(cx - reach, 0), min(cx + reach + 1, ncx)):
                         c = gy * ncx + gx
                         for t in range(starts[c], starts[c + 1]):
                             j = order[t]
@@ -275,7 +279,7 @@ def magnetic_forces(t, b, v, pose, mag, dt):
         acc[i, 1] += fy
         p += fx * v[i, 0] + fy * v[i, 1]
     if mag.dipoles:
-        order, starts, x0, y0, side, ncx, ncy = cell_list(x, mag.cutoff)
+        order, starts, x0, y0, side, ncx, ncy, reach = cell_list(x, mag.cutoff)
         rc2 = mag.cutoff * mag.cutoff
         for i in range(n):
             if chi[i] == 0.0:
@@ -283,8 +287,8 @@ def magnetic_forces(t, b, v, pose, mag, dt):
             fx = fy = 0.0
             cx = min(int((x[i, 0] - x0) / side), ncx - 1)
             cy = min(int((x[i, 1] - y0) / side), ncy - 1)
-            for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
-                for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
+            for gy in range(max(cy - reach, 0), min(cy + reach + 1, ncy)):
+                for gx in range(max(cx - reach, 0), min(cx + reach + 1, ncx)):
                     c = gy * ncx + gx
                     for u in range(starts[c], starts[c + 1]):
                         j = order[u]
