@@ -22,6 +22,7 @@ from drumsim.scene import Ball, Chamber, FlatWall, InitialState, Obstacle, Radiu
 
 CHARGED = ("contact", "friction", "rolling", "electrostatic")
 K_VACUUM = law.coulomb_constant(1.0)
+CUTOFF = 0.012  # m: two diameters of the charged_media balls
 
 
 def two_balls(q1: float, q2: float, gap: float, radius: float = 1e-3, duration: float = 0.01) -> Scene:
@@ -87,9 +88,9 @@ def test_like_charges_in_a_drum_spread_out(backend):
 
 
 def test_cutoff_path_against_the_exact_path_within_its_bound():
-    """On a bed of 150 balls, the cut-off path's force on every ball differs from the exact sum by
-    less than the bound of drumsim.effects.electrostatic (like charges: the worst case; mixed
-    charges: far less), and the exact path is the plain all-pairs sum (numpy, to 1e-12)."""
+    """On a bed of 150 balls, a cut-off of two diameters changes the force on every ball by less
+    than the bound of drumsim.effects.electrostatic (like charges: the worst case; mixed charges:
+    half of it), and the exact path is the plain all-pairs sum (numpy, to 1e-12)."""
     from drumsim.backends import field_kernels as fk
     from drumsim.backends.hertz_kernels import Balls, Pose
 
@@ -107,7 +108,7 @@ def test_cutoff_path_against_the_exact_path_within_its_bound():
     k = law.coulomb_constant(scene.fluid.relative_permittivity)
     for label, q in (("like", np.full(n, 1e-9)), ("mixed", rng.choice([-1e-9, 1e-9], n))):
         forces = {}
-        for cutoff in (0.0, scene.electrostatic.cutoff):
+        for cutoff in (0.0, CUTOFF):
             b = Balls(x.copy(), np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.zeros((n, 2)), np.zeros(n),
                       balls.radii, balls.masses, balls.inertias, balls.material)
             el = fk.build_terms(scene, balls, (0.0, 0.0), geom)[1]._replace(q=q, cutoff=cutoff)
@@ -116,8 +117,8 @@ def test_cutoff_path_against_the_exact_path_within_its_bound():
         exact = forces[0.0]
         reference = k * q[:, None] * (q[None, :, None] * d / r2[:, :, None] ** 1.5).sum(axis=1)
         np.testing.assert_allclose(exact, reference, rtol=1e-12, atol=1e-12 * np.abs(reference).max())
-        miss = np.hypot(*(exact - forces[scene.electrostatic.cutoff]).T)
-        bound = law.cutoff_error_bound(1e-9, 1e-9, float(balls.radii.min()), extent, scene.electrostatic.cutoff, k)
+        miss = np.hypot(*(exact - forces[CUTOFF]).T)
+        bound = law.cutoff_error_bound(1e-9, 1e-9, float(balls.radii.min()), extent, CUTOFF, k)
         assert np.all(miss <= bound), label
         assert miss.max() > 0.0  # the cut-off leaves something out
         if label == "mixed":

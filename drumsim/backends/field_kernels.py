@@ -25,9 +25,9 @@ from collections import namedtuple
 import numpy as np
 
 from .compiled import (added_mass, body_from_lab, condenser_transfer, coulomb_force, dipole_force, displaced_mass,
-                       drag_force, effective_radius, gap_potential, fluid_force_power, fluid_motion, gradient_force, hertz_max_overlap,
-                       hertz_stiffness, jit, lab_from_body, line_charge_field, line_magnet_field, moment_coefficient,
-                       rotational_drag_torque, saturation_charge, strip_field, surface_contact)
+                       drag_force, effective_radius, fluid_force_power, fluid_motion, gap_potential, gradient_force,
+                       hertz_max_overlap, hertz_stiffness, jit, lab_from_body, line_charge_field, line_magnet_field,
+                       moment_coefficient, rotational_drag_torque, saturation_charge, strip_field, surface_contact)
 
 #: the fluid: density rho [kg/m^3], viscosity mu [Pa s], drag ``law`` (code of
 #: drumsim.effects.drag.DRAG_LAWS), ``moving`` (turns with the chamber), ``rotational`` (drag on
@@ -105,7 +105,7 @@ def cell_list(x, cutoff):
     than 4 N + 64 cells (balls far apart)."""
     cell = 0.5 * cutoff
     n = x.shape[0]
-    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    x0, y0, x1, y1 = (np.inf, np.inf, -np.inf, -np.inf) if n else (0.0, 0.0, 0.0, 0.0)
     for i in range(n):
         x0, y0 = min(x0, x[i, 0]), min(y0, x[i, 1])
         x1, y1 = max(x1, x[i, 0]), max(y1, x[i, 1])

@@ -23,7 +23,7 @@ Time step: ``dt = min(dt_fraction t_c, rayleigh_fraction T_R, 0.1 tau_d)`` (defa
 relaxation time, with drag) with t_c the Hertz contact time at
 the highest expected impact speed (fall across the chamber + wall speed omega R + vibration speed
 A omega + the balls' initial speeds; ball-ball closing speed twice that) and T_R the Rayleigh time
-of the smallest ball. A user ``dt`` above ``min(0.2 t_c, 0.5 T_R)`` is refused: with fewer than five
+of the smallest ball. A user ``dt`` above ``min(0.2 t_c, 0.5 T_R, 0.5 tau_d)`` is refused: with fewer than five
 steps per contact, explicit integration of the stiffening Hertz spring gains energy and balls pass
 through each other.
 """
@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..effects.contact import (damping_for_restitution, effective_mass, effective_radius,
-                               hertz_contact_time, rayleigh_time, restitution_for_damping)
+                               hertz_contact_time, rayleigh_time)
 from ..effects.drag import chamber_acceleration
 from ..errors import BackendError, SceneError, TimeStepError
 from ..initial import InitialBalls, scene_geometry
@@ -70,8 +70,9 @@ _LUBRICATION_TABLE: list = []
 def lubrication_table() -> tuple[np.ndarray, np.ndarray]:
     """(e, gamma): the restitution of the clipped Hertz-Tsuji impact on a grid of gamma in
     [0, 12] (step 0.02; e = 1 to below the least wet restitution, 0.01 at gamma 10.7), e
-    ascending, for a contact's damping from its lubricated restitution by interpolation (error
-    < 1e-4 in e). Computed once per process (~0.5 s)."""
+    ascending, for a contact's damping from its lubricated restitution by interpolation (the
+    restitution it gives within 1.4e-4 of the one asked, e in [0.01, 1]). Computed once per
+    process (~0.5 s)."""
     if not _LUBRICATION_TABLE:
         from .compiled import restitution_for_damping as compiled
 

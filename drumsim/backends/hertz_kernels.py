@@ -111,10 +111,19 @@ Lubrication = namedtuple("Lubrication", "mu e_dry e_table gamma_table col")
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
 
 #: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
-#: rolling), whole steps, and the number of steps timed
-T_GRAVITY, T_DRAG, T_ELECTRIC, T_MAGNETIC, T_CONTACT, T_STEP, T_SAMPLES = range(7)
-TIMING_SLOTS = 7
-TIMING_STRIDE = 64  # every 64th step is timed
+#: rolling), whole steps, the number of steps timed, and of all steps
+T_GRAVITY, T_DRAG, T_ELECTRIC, T_MAGNETIC, T_CONTACT, T_STEP, T_SAMPLES, T_COUNT = range(8)
+TIMING_SLOTS = 8
+TIMING_STRIDE = 64  # every 64th step is timed (counted over calls: short calls do not time more)
+
+
+@_jit
+def _due(clock):
+    """Whether this step is timed: every TIMING_STRIDE-th step counted in ``clock`` (never without one)."""
+    if clock is not None:
+        clock[T_COUNT] += 1
+        return clock[T_COUNT] % TIMING_STRIDE == 1
+    return False
 
 
 @_jit
@@ -663,7 +672,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     n = b.x.shape[0]
     room = n * walls.s.shape[1]
     for k in range(n_steps):
-        timed = k % TIMING_STRIDE == 0
+        timed = _due(clock)
         t_step = _start(clock, timed)
         pose = pose_at(path, k)
         drift_trial(b, dt, scratch.xt)

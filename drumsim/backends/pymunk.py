@@ -636,40 +636,44 @@ class PymunkBackend(Backend):
         frombuffer, f64, u64 = np.frombuffer, np.float64, np.uint64
         bufb, bufa = self._buf_bodies, self._buf_arb
         for sub in range(sub_n):
-            t_sub = t_end - (sub_n - 1 - sub) * h
             self._pymunk_steps += 1
-            timed = self._pymunk_steps % TIMING_STRIDE == 0
+            timed = self._pymunk_steps % TIMING_STRIDE == 0  # for meta['effect_cost']
             c0 = time.process_time() if timed else 0.0
             if rolling:
                 batch.set_space_bodies(space, self._torque_field, self._buf_torque)
-            if fields is not None:
-                fields.before(t_sub, h, self._cost if timed else None)
+            if fields is not None:  # the drag, electrostatic and magnetic forces of this step
+                fields.before(t_end - (sub_n - 1 - sub) * h, h, self._cost if timed else None)
             c1 = time.process_time() if timed else 0.0
-            space.step(h)
             first_row = int(self._imp_n[0])
-            if kern is not None:
-                bufb.clear()
-                batch.get_space_bodies(space, self._state_fields, bufb)
-                state = frombuffer(bufb.float_buf(), dtype=f64).reshape(-1, self._sstride)
-                bufa.clear()
-                batch.get_space_arbiters(space, self._arb_fields, bufa)
-                ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
-                af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
-                if len(self._imp) - self._imp_n[0] < len(ai):
-                    self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
-                work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
-                                 self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
-                                 t_sub, self._torque, self._imp, self._imp_n)
-                self._work += work
-                self._ang_impulse += ang
-            c2 = time.process_time() if timed else 0.0
-            if fields is not None:
-                fields.after(h, first_row)
-            if timed:
-                c3 = time.process_time()
-                self._cost[3] += c2 - c1
-                self._cost[4] += c3 - c0
-                self._cost[5] += 1
+            space.step(h)
+            if kern is None:
+                self._after_step(timed, c0, c1, h, first_row)
+                continue
+            bufb.clear()
+            batch.get_space_bodies(space, self._state_fields, bufb)
+            state = frombuffer(bufb.float_buf(), dtype=f64).reshape(-1, self._sstride)
+            bufa.clear()
+            batch.get_space_arbiters(space, self._arb_fields, bufa)
+            ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
+            af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
+            if len(self._imp) - self._imp_n[0] < len(ai):
+                self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
+            work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
+                             self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
+                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
+            self._work += work
+            self._ang_impulse += ang
+            self._after_step(timed, c0, c1, h, first_row)
+
+    def _after_step(self, timed: bool, c0: float, c1: float, h: float, first_row: int) -> None:
+        """The fields' work and contact charging after a pymunk step; the step's CPU time if timed."""
+        c2 = time.process_time() if timed else 0.0
+        if self._fields is not None:
+            self._fields.after(h, first_row)
+        if timed:
+            self._cost[3] += c2 - c1
+            self._cost[4] += time.process_time() - c0
+            self._cost[5] += 1
 
 
 #: every 64th step is timed for the shares of step time in ``meta['effect_cost']``
