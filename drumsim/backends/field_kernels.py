@@ -129,6 +129,33 @@ def cell_list(x, cutoff):
     return order, starts, x0, y0, side, ncx, ncy, int(math.ceil(cutoff / side))
 
 
+@jit
+def cell_pair_sum(i, x, grid, cutoff, coulomb, q, k, mom):
+    """The pair force [N] on ball i of the balls closer than ``cutoff`` [m], found in the cell list
+    ``grid`` (:func:`cell_list`): Coulomb's, of the charges ``q`` (N,) [C] with the constant ``k``,
+    with ``coulomb``; else the induced dipoles', of the moments ``mom`` (N, 2) [A m^2]."""
+    order, starts, x0, y0, side, ncx, ncy, reach = grid
+    rc2 = cutoff * cutoff
+    fx = fy = 0.0
+    cx = min(int((x[i, 0] - x0) / side), ncx - 1)
+    cy = min(int((x[i, 1] - y0) / side), ncy - 1)
+    for gy in range(max(cy - reach, 0), min(cy + reach + 1, ncy)):
+        for gx in range(max(cx - reach, 0), min(cx + reach + 1, ncx)):
+            c = gy * ncx + gx
+            for t in range(starts[c], starts[c + 1]):
+                j = order[t]
+                dx, dy = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]
+                if j == i or dx * dx + dy * dy >= rc2:
+                    continue
+                if coulomb:
+                    ax, ay = coulomb_force(dx, dy, q[i], q[j], k)
+                else:
+                    ax, ay = dipole_force(dx, dy, mom[i, 0], mom[i, 1], mom[j, 0], mom[j, 1])
+                fx += ax
+                fy += ay
+    return fx, fy
+
+
 # --- electrostatic -------------------------------------------------------------------------------
 
 
@@ -160,28 +187,14 @@ def electric_forces(b, v, pose, el, dt):
     n = x.shape[0]
     p = 0.0
     cells = el.cutoff > 0.0
-    rc2 = el.cutoff * el.cutoff
-    if cells:
-        order, starts, x0, y0, side, ncx, ncy, reach = cell_list(x, el.cutoff)
-    else:
-        order, starts = np.empty(0, np.int64), np.zeros(1, np.int64)
-        x0, y0, side, ncx, ncy, reach = 0.0, 0.0, 1.0, 0, 0, 0
+    grid = (cell_list(x, el.cutoff) if cells
+            else (np.empty(0, np.int64), np.zeros(1, np.int64), 0.0, 0.0, 1.0, 0, 0, 0))  # exact: no cells
+    no_moments = np.empty((0, 2))
     for i in range(n):
         fx = fy = 0.0
         if q[i] != 0.0:
             if cells:
-                cx = min(int((x[i, 0] - x0) / side), ncx - 1)
-                cy = min(int((x[i, 1] - y0) / side), ncy - 1)
-                for gy in range(max(cy - reach, 0), min(cy + reach + 1, ncy)):
-                    for gx in range(max(cx - reach, 0), min(cx + reach + 1, ncx)):
-                        c = gy * ncx + gx
-                        for t in range(starts[c], starts[c + 1]):
-                            j = order[t]
-                            dx, dy = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]
-                            if j != i and dx * dx + dy * dy < rc2:
-                                ax, ay = coulomb_force(dx, dy, q[i], q[j], k)
-                                fx += ax
-                                fy += ay
+                fx, fy = cell_pair_sum(i, x, grid, el.cutoff, True, q, k, no_moments)
             else:
                 for j in range(n):
                     if j != i:
@@ -279,24 +292,11 @@ def magnetic_forces(t, b, v, pose, mag, dt):
         acc[i, 1] += fy
         p += fx * v[i, 0] + fy * v[i, 1]
     if mag.dipoles:
-        order, starts, x0, y0, side, ncx, ncy, reach = cell_list(x, mag.cutoff)
-        rc2 = mag.cutoff * mag.cutoff
+        grid = cell_list(x, mag.cutoff)
         for i in range(n):
             if chi[i] == 0.0:
                 continue
-            fx = fy = 0.0
-            cx = min(int((x[i, 0] - x0) / side), ncx - 1)
-            cy = min(int((x[i, 1] - y0) / side), ncy - 1)
-            for gy in range(max(cy - reach, 0), min(cy + reach + 1, ncy)):
-                for gx in range(max(cx - reach, 0), min(cx + reach + 1, ncx)):
-                    c = gy * ncx + gx
-                    for u in range(starts[c], starts[c + 1]):
-                        j = order[u]
-                        dx, dy = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]
-                        if j != i and chi[j] != 0.0 and dx * dx + dy * dy < rc2:
-                            ax, ay = dipole_force(dx, dy, mom[i, 0], mom[i, 1], mom[j, 0], mom[j, 1])
-                            fx += ax
-                            fy += ay
+            fx, fy = cell_pair_sum(i, x, grid, mag.cutoff, False, chi, 0.0, mom)
             acc[i, 0] += fx
             acc[i, 1] += fy
             p += fx * v[i, 0] + fy * v[i, 1]
