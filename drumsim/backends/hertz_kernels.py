@@ -460,7 +460,9 @@ def ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec, lub):
             first = on[q] == 0
             if first:
                 on[q] = 1
-                record_impact(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
+                # a contact can begin with the step's velocities already parting (a strong field force
+                # turned them within the step): it began at zero closing speed, as pymunk's rows say
+                record_impact(imp, imp_n, t, i, j, 0, max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny)
             a, c = mat[i], mat[j]
             rstar = effective_radius(r[i], 1.0 / r[j])
             fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, c, normal, fric, dt,
@@ -522,7 +524,7 @@ def wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec, lub)
             first = on[i, q] == 0
             if first:
                 on[i, q] = 1
-                record_impact(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
+                record_impact(imp, imp_n, t, i, sid, surf_class[sid], max(0.0, -vn), px, py)  # as above
             a, c = mat[i], surf_mat[sid]
             rstar = effective_radius(r[i], curv)
             fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, c, normal, fric, dt, first, lub)
