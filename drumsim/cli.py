@@ -18,22 +18,41 @@ def _parse_options(pairs: list[str]) -> dict:
             raise DrumsimError(f"--option {p!r} must be NAME=VALUE")
         try:
             out[key] = json.loads(value)
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             out[key] = value
     return out
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     import drumsim
+    from .run import check_output_path
 
+    options = _parse_options(args.option or [])
     if args.plan:  # what the run would do, without running it
-        print(drumsim.plan(args.scene, backend=args.backend, duration=args.duration, frame_dt=args.frame_dt,
-                           dt=args.dt, seed=args.seed, options=_parse_options(args.option or [])))
+        print(drumsim.plan(args.scene, backend=args.backend or "hertz", duration=args.duration,
+                           frame_dt=args.frame_dt, dt=args.dt, seed=0 if args.seed is None else args.seed,
+                           options=options, allow_long=args.allow_long))
         return 0
-
-    result = drumsim.run(args.scene, backend=args.backend, duration=args.duration, frame_dt=args.frame_dt,
-                         dt=args.dt, seed=args.seed, progress=None if args.progress is None else args.progress,
-                         options=_parse_options(args.option), checkpoint=args.checkpoint, resume=args.resume)
+    # every output path is checked before the run: a run is never lost to an unwritable --out
+    for path, what in ((args.out, "--out"), (args.gif, "--gif"), (args.checkpoint, "--checkpoint")):
+        if path:
+            check_output_path(path, what)
+    recorders = None
+    if args.frames_to:
+        if args.resume:
+            raise DrumsimError("--frames-to: a resumed run keeps its checkpoint's recorders")
+        recorders = _streamed_recorders(args)
+    try:
+        result = drumsim.run(args.scene, backend=args.backend, duration=args.duration, frame_dt=args.frame_dt,
+                             dt=args.dt, seed=args.seed, progress=args.progress, options=options or None,
+                             checkpoint=args.checkpoint, resume=args.resume, recorders=recorders,
+                             allow_long=args.allow_long)
+    except DrumsimError as exc:
+        partial = getattr(exc, "partial_result", None)
+        if partial is not None and args.out and partial.n_frames:
+            print(f"drumsim: the {partial.n_frames} frames before the error are saved in {partial.save(args.out)}",
+                  file=sys.stderr)
+        raise
     print(result.summary())
     if args.out:
         print(f"saved      {result.save(args.out)}")
@@ -42,6 +61,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         print(f"gif        {export_gif(result, args.gif)}")
     return 0
+
+
+def _streamed_recorders(args: argparse.Namespace) -> list:
+    """The default recorders, the frames streamed to ``--frames-to`` (memory bounded for long runs)."""
+    import drumsim
+    from .recorders import FrameRecorder, default_recorders
+
+    scene = drumsim.load_scene(args.scene or "rolling")
+    out = default_recorders(scene, drumsim.get_backend(args.backend or "hertz"))
+    return [FrameRecorder(path=args.frames_to) if isinstance(r, FrameRecorder) else r for r in out]
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
@@ -87,16 +116,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="simulate a scene and print a summary")
     r.add_argument("scene", nargs="?", default=None, help="bundled scene name or .toml path (default: rolling)")
-    r.add_argument("--backend", default="hertz", help="hertz (default) or pymunk")
+    r.add_argument("--backend", help="hertz (default) or pymunk")
     r.add_argument("--duration", type=float, help="simulated seconds (default: the scene's)")
     r.add_argument("--frame-dt", type=float, help="seconds between recorded frames (default: the scene's)")
     r.add_argument("--dt", type=float, help="time step [s] (default: automatic)")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=int, help="placement seed (default 0)")
     r.add_argument("--option", action="append", metavar="NAME=VALUE", help="backend option, repeatable")
     r.add_argument("--out", help="save the result to this .npz")
     r.add_argument("--gif", help="write a GIF of the motion to this path")
     r.add_argument("--checkpoint", help="write the result so far to this .npz now and then")
-    r.add_argument("--resume", help="continue a run from its checkpoint .npz")
+    r.add_argument("--resume", help="continue a run from its checkpoint .npz (its scene, backend, seed, options, "
+                                     "frame and time step: giving other values is refused)")
+    r.add_argument("--frames-to", metavar="DIR",
+                   help="stream the frames to .npy files in DIR as they come (memory stays bounded in long runs)")
+    r.add_argument("--allow-long", action="store_true",
+                   help="run a plan past the budget of balls, steps or memory (drumsim.plan.BUDGET)")
     r.add_argument("--plan", action="store_true",
                    help="print the time step and its bounds, steps, frames, memory and an estimated wall time; do not run")
     r.add_argument("--progress", dest="progress", action="store_true", default=None)
@@ -135,6 +169,12 @@ def main(argv: list[str] | None = None) -> int:
     except DrumsimError as exc:
         print(f"drumsim: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file the user named (a scene, an output) that the system refuses
+        print(f"drumsim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drumsim: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -21,6 +21,31 @@ class RecorderError(DrumsimError, ValueError):
     """A recorder was asked for something it cannot keep (an unknown field, a bad interval)."""
 
 
+class RunError(DrumsimError, ValueError):
+    """A run was asked for something it cannot do: a bad seed, an output path it cannot write, a
+    checkpoint that does not belong to it, values that conflict with the checkpoint it resumes."""
+
+
+class BudgetError(RunError):
+    """A run's plan asks for more steps, balls or memory than its budget (:data:`drumsim.plan.BUDGET`);
+    the message gives the estimate. ``allow_long=True`` (``--allow-long``) runs it anyway."""
+
+
+class ResultFileError(DrumsimError, ValueError):
+    """A result or checkpoint file is missing, truncated, corrupted or not drumsim's, or cannot be
+    written."""
+
+
+class HealthError(BackendError):
+    """A run went unhealthy (:mod:`drumsim.health`): a value became non-finite, a ball left the
+    chamber, an overlap or the energy budget went past its limit. ``breach`` holds the figures;
+    ``partial_result`` (set by the run loop) every frame so far."""
+
+    def __init__(self, message: str, breach=None) -> None:
+        super().__init__(message)
+        self.breach = breach
+
+
 class TimeStepError(DrumsimError, ValueError):
     """A user time step is not a positive number, or is above the stable limit of the backend
     for this scene."""

@@ -24,7 +24,7 @@ The scalar functions are plain Python; the Hertz backend compiles the same funct
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -85,6 +85,9 @@ class ChamberGeometry:
     surface_class: np.ndarray  # (S + C + K,) int: WALL or PART
     closed: bool  # True if the wall encloses the balls (circle or polygon)
     polygon: np.ndarray  # (V, 2) [m] vertices of a polygonal wall, empty otherwise
+    #: (B, 4, 2) [m] corners of the solid lifter bars (width > 0), counter-clockwise; a ball
+    #: centre inside one is inside solid material, not in the chamber
+    bars: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
 
     @property
     def n_surfaces(self) -> int:
@@ -113,7 +116,44 @@ class ChamberGeometry:
             ok &= np.all(cross > 0.0, axis=1)  # counter-clockwise polygon
         for c in self.convex:
             ok &= np.hypot(points[:, 0] - c[0], points[:, 1] - c[1]) > c[2]
+        for bar in self.bars:
+            w = np.roll(bar, -1, axis=0)
+            cross = (w[:, 0] - bar[:, 0])[None, :] * (points[:, 1:2] - bar[None, :, 1]) - \
+                    (w[:, 1] - bar[:, 1])[None, :] * (points[:, 0:1] - bar[None, :, 0])
+            ok &= ~np.all(cross > 0.0, axis=1)
         return ok
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance [m] from each body-frame point (N, 2) to its nearest surface, and that
+        surface's id: ((N,), (N,) int; inf and -1 if the chamber has no surface). :meth:`clearance`
+        for many points, the same formulas (to the last bit), in blocks of bounded memory."""
+        p = np.atleast_2d(np.asarray(points, float))
+        n_s = self.n_surfaces
+        if n_s == 0:
+            return np.full(len(p), math.inf), np.full(len(p), -1, np.int64)
+        block = max(1, 4_000_000 // n_s)
+        if len(p) > block:
+            parts = [self.nearest(p[k:k + block]) for k in range(0, len(p), block)]
+            return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
+        cols = []
+        px, py = p[:, 0:1], p[:, 1:2]
+        if len(self.segments):
+            ax, ay, bx, by = (self.segments[None, :, k] for k in range(4))
+            ex, ey = bx - ax, by - ay
+            s = np.clip(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+            dx, dy = px - (ax + s * ex), py - (ay + s * ey)
+            cols.append(np.sqrt(dx * dx + dy * dy))
+        if len(self.concave):
+            cx, cy, rw = (self.concave[None, :, k] for k in range(3))
+            dx, dy = cx - px, cy - py
+            cols.append(rw - np.sqrt(dx * dx + dy * dy))
+        if len(self.convex):
+            cx, cy, ro = (self.convex[None, :, k] for k in range(3))
+            dx, dy = px - cx, py - cy
+            cols.append(np.sqrt(dx * dx + dy * dy) - ro)
+        d = np.concatenate(cols, axis=1)
+        k = np.argmin(d, axis=1)
+        return d[np.arange(len(p)), k], k.astype(np.int64)
 
     def clearance(self, x: float, y: float) -> float:
         """Smallest signed distance [m] from body-frame point (x, y) to any surface."""
@@ -156,7 +196,17 @@ def _wall_point(chamber: Chamber, angle: float) -> np.ndarray:
 
 def lifter_segments(chamber: Chamber) -> list[np.ndarray]:
     """Each lifter as segments (ax, ay, bx, by): a plate, or a bar's two sides and top."""
-    out = []
+    return _lifters(chamber)[0]
+
+
+def lifter_bars(chamber: Chamber) -> np.ndarray:
+    """(B, 4, 2) [m] corners of each lifter bar of width > 0, counter-clockwise, from its base
+    (pushed out to the wall: the bar is solid down to it) to its top."""
+    return _lifters(chamber)[1]
+
+
+def _lifters(chamber: Chamber) -> tuple[list[np.ndarray], np.ndarray]:
+    out, bars = [], []
     for lifter in chamber.lifters:
         for k in range(int(lifter.count)):
             a = lifter.angle + 2 * math.pi * k / lifter.count
@@ -171,7 +221,15 @@ def lifter_segments(chamber: Chamber) -> list[np.ndarray]:
                 b0, b1 = base + h + 0.02 * lifter.height * u, base - h + 0.02 * lifter.height * u
                 t0, t1 = base + h - lifter.height * u, base - h - lifter.height * u
                 out += [np.concatenate([b0, t0]), np.concatenate([t0, t1]), np.concatenate([t1, b1])]
-    return out
+                # the solid: from behind the wall (a polygon side may lie outside the circle
+                # through the base point) to the top; counter-clockwise
+                back = 0.1 * lifter.height * u
+                corners = np.array([t0, t1, base - h + back, base + h + back])
+                c = corners - corners.mean(axis=0)
+                if np.sum(c[:, 0] * np.roll(c[:, 1], -1) - np.roll(c[:, 0], -1) * c[:, 1]) < 0:
+                    corners = corners[::-1]
+                bars.append(corners)
+    return out, np.array(bars, dtype=float).reshape(-1, 4, 2)
 
 
 def chamber_geometry(chamber: Chamber, material_index: dict[str, int]) -> ChamberGeometry:
@@ -204,6 +262,7 @@ def chamber_geometry(chamber: Chamber, material_index: dict[str, int]) -> Chambe
         surface_class=surface_class,
         closed=chamber.shape != "open",
         polygon=polygon,
+        bars=lifter_bars(chamber),
     )
 
 

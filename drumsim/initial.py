@@ -55,6 +55,16 @@ def scene_geometry(scene: Scene) -> ChamberGeometry:
 #: of its size class. Less than the 0.05 r_max of clearance every site has from the surfaces.
 JITTER = 0.04
 
+#: The placement lattices tried in turn, loosest first: (spacing, clearance, jitter) in units of
+#: the largest radius of a size class. Sites are ``spacing`` apart, ``clearance`` from every surface
+#: and ``clearance`` (r + r') from balls already placed, and a ball is jittered by up to
+#: ``jitter``: spacing - 2 >= 2 jitter and clearance - 1 >= jitter, so no two balls and no ball
+#: and surface overlap. The first suits every bundled scene and is tried first so that their
+#: placements stay as they were; the tighter ones (hexagonal packing of 0.90 of the area at 2.01)
+#: take the denser beds up to MAX_FILL. What the tightest can take is what scene validation
+#: allows (:func:`placement_capacity`).
+LATTICES = ((2.2, 1.05, JITTER), (2.1, 1.03, 0.02), (2.04, 1.015, 0.01), (2.01, 1.006, 0.004))
+
 
 def initial_balls(scene: Scene, seed: int = 0) -> InitialBalls:
     """The balls of ``scene``: explicit ones as given, or species counts placed at random (seeded).
@@ -120,7 +130,8 @@ def _check_explicit_balls(scene: Scene, positions: np.ndarray, radii: np.ndarray
 def _lattice_positions(scene: Scene, geom: ChamberGeometry, radii: np.ndarray,
                        rng: np.random.Generator) -> np.ndarray:
     """Positions (N, 2) [m] for balls of ``radii``, larger balls first, each size class on its
-    own lattice (spacing 2.2 r) clear of the surfaces and of the balls already placed."""
+    own lattice (the loosest of :data:`LATTICES` that has room) clear of the surfaces, of the solid
+    lifter bars and parts, and of the balls already placed."""
     g = np.asarray(scene.gravity)
     down = g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, -1.0])
     angle0, offset0 = float(scene.motion.angle(0.0)), scene.motion.offset(0.0)
@@ -132,30 +143,70 @@ def _lattice_positions(scene: Scene, geom: ChamberGeometry, radii: np.ndarray,
         todo = order[~placed[order]]
         r_max = radii[todo[0]]
         group = todo[radii[todo] >= 0.8 * r_max]
-        spacing = 2.2 * r_max
-        sites = _lattice(scene.chamber.radius, spacing)
-        sites = sites[geom.inside(sites)]
-        sites = sites[np.array([geom.clearance(px, py) >= 1.05 * r_max for px, py in sites], dtype=bool)]
-        lab = to_lab_frame(sites, angle0, offset0)
-        if placed.any():
-            d = np.linalg.norm(lab[:, None, :] - positions[placed][None, :, :], axis=2)
-            lab = lab[np.all(d >= 1.05 * (r_max + radii[placed])[None, :], axis=1)]
+        tries = [(r_max, *lattice) for lattice in LATTICES]
+        if not placed.any():  # last: the lattice scene validation counted (largest possible radius)
+            tries.append((max(r_max, scene.max_radius), *LATTICES[-1]))
+        for size, spacing, clearance, jitter in tries:
+            lab = _free_sites(scene, geom, size, spacing, clearance, positions[placed], radii[placed],
+                              angle0, offset0)
+            if len(lab) >= len(group):
+                break
         if len(lab) < len(group):
             raise SceneError(
                 f"species: the balls cannot fit: {len(group)} balls of radius up to {r_max:.4g} m need "
-                f"{len(group)} sites of the placement lattice, only {len(lab)} are free in the chamber; "
-                "lower count or fill")
+                f"{len(group)} sites of the placement lattice (spacing {spacing} r), only {len(lab)} are free in the "
+                f"chamber{' beside the larger balls' if placed.any() else ''}; lower count or fill "
+                f"(to about {len(lab) / len(group):.0%} of it)")
         height = -(lab @ down) + 1e-9 * rng.random(len(lab))
         chosen = lab[np.argsort(height)[:len(group)]]
         chosen = chosen[rng.permutation(len(group))]
-        # jitter of length <= JITTER r_max: sites clear surfaces by 1.05 r_max and each other by
-        # 2.2 r_max, so a jittered ball still clears both (a per-axis jitter of 0.05 r_max could
-        # reach 0.07 r_max and push a ball into the wall)
+        # jitter of length <= jitter r_max: sites clear surfaces by clearance r_max and each other by
+        # spacing r_max, so a jittered ball still clears both (a per-axis jitter could reach
+        # sqrt(2) times as far and push a ball into the wall)
         turn = rng.uniform(0.0, 2 * math.pi, len(group))
-        reach = JITTER * r_max * np.sqrt(rng.uniform(0.0, 1.0, len(group)))
+        reach = jitter * size * np.sqrt(rng.uniform(0.0, 1.0, len(group)))
         positions[group] = chosen + reach[:, None] * np.stack([np.cos(turn), np.sin(turn)], axis=1)
         placed[group] = True
     return positions
+
+
+def placement_capacity(scene: Scene) -> int | None:
+    """How many balls random placement can place in ``scene`` at most, if its balls form one size
+    class (every radius within 20 % of the largest: one lattice holds them all): the free sites of
+    the tightest of :data:`LATTICES` sized for the largest radius the species allow. None for
+    several size classes (placement then says how many fit when it runs) or explicit balls."""
+    if scene.initial.balls or scene.chamber.shape == "open":
+        return None
+    r_max, r_min = scene.max_radius, scene.min_radius
+    if r_min < 0.8 * r_max:
+        return None
+    spacing, clearance, _ = LATTICES[-1]
+    geom = scene_geometry(scene)
+    sites = _free_sites(scene, geom, r_max, spacing, clearance, np.zeros((0, 2)), np.zeros(0),
+                        float(scene.motion.angle(0.0)), scene.motion.offset(0.0))
+    return len(sites)
+
+
+def _free_sites(scene: Scene, geom: ChamberGeometry, r_max: float, spacing: float, clearance: float,
+                others: np.ndarray, other_radii: np.ndarray, angle0: float, offset0: np.ndarray) -> np.ndarray:
+    """Lab-frame sites (P, 2) [m] of a lattice of ``spacing`` r_max inside the chamber, ``clearance``
+    r_max from every surface and ``clearance`` (r_max + r) from each ball already placed."""
+    sites = _lattice(scene.chamber.radius, spacing * r_max)
+    sites = sites[geom.inside(sites)]
+    sites = sites[geom.nearest(sites)[0] >= clearance * r_max]
+    lab = to_lab_frame(sites, angle0, offset0)
+    if len(others) and len(lab):
+        from scipy.spatial import cKDTree
+
+        reach = clearance * (r_max + float(other_radii.max()))
+        near = cKDTree(others).query_ball_point(lab, reach * (1 + 1e-9))
+        free = np.ones(len(lab), dtype=bool)
+        for k, js in enumerate(near):
+            if js:
+                d = lab[k] - others[js]
+                free[k] = bool(np.all(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) >= clearance * (r_max + other_radii[js])))
+        lab = lab[free]
+    return lab
 
 
 def _lattice(reach: float, spacing: float) -> np.ndarray:

@@ -10,6 +10,7 @@ import numbers
 from dataclasses import dataclass
 
 from .errors import SceneError, check_field_types
+from .ranges import check_range
 
 
 #: the value of ``Material.youngs_modulus`` for a surface that does not deform
@@ -55,6 +56,11 @@ class Material:
         _check(self.friction >= 0.0, f"{where}: friction {self.friction} must be >= 0")
         _check(self.rolling_friction >= 0.0,
                f"{where}: rolling_friction {self.rolling_friction} must be >= 0")
+        check_range(self.density, "density", where)
+        if number and e != math.inf:
+            check_range(e, "youngs_modulus", where)
+        for name in ("restitution", "friction", "rolling_friction"):
+            check_range(getattr(self, name), name, where)
 
     @property
     def is_rigid(self) -> bool:
@@ -98,6 +104,8 @@ class PairOverride:
         if self.rolling_friction is not None:
             _check(self.rolling_friction >= 0.0,
                    f"{where}: rolling_friction {self.rolling_friction} must be >= 0")
+        for name in ("restitution", "friction", "rolling_friction"):
+            check_range(getattr(self, name), name, where)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import units
 from .errors import SceneError, check_field_types
+from .ranges import check_range
 from .units import Stated
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
@@ -66,6 +67,10 @@ class Rotation:
             raise SceneError(f"motion.rotation: ramp_time {self.ramp_time} s must be >= 0")
         object.__setattr__(self, "stated", units.check_stated(self.stated, "motion.rotation",
                                                               {"omega": ROTATION_SPEED_KEYS}))
+        given = units.stated(self, "omega")
+        check_range(self.omega, "angular speed", "motion.rotation",
+                    "omega" if given is None else f"omega (from {given[0]} = {given[1]!r}):")
+        check_range(self.ramp_time, "time", "motion.rotation", "ramp_time")
 
     @classmethod
     def from_rpm(cls, rpm: float, ramp_time: float = 0.0) -> "Rotation":
@@ -119,6 +124,9 @@ class Oscillation:
             raise SceneError(f"motion.oscillation: frequency {self.frequency} Hz must be > 0")
         if not math.isfinite(self.amplitude):
             raise SceneError(f"motion.oscillation: amplitude {self.amplitude} rad must be finite")
+        check_range(self.amplitude, "rocking amplitude", "motion.oscillation", "amplitude")
+        check_range(self.frequency, "frequency", "motion.oscillation", "frequency")
+        check_range(self.phase, "angle", "motion.oscillation", "phase")
 
     def angle(self, t):
         return self.amplitude * np.sin(2 * math.pi * self.frequency * t + self.phase)
@@ -157,6 +165,10 @@ class Vibration:
         check_field_types(self, "motion.vibration")
         if not (self.frequency > 0):
             raise SceneError(f"motion.vibration: frequency {self.frequency} Hz must be > 0")
+        for a in self.amplitude:
+            check_range(a, "vibration amplitude", "motion.vibration", "amplitude")
+        check_range(self.frequency, "frequency", "motion.vibration", "frequency")
+        check_range(self.phase, "angle", "motion.vibration", "phase")
 
     def offset(self, t):
         s = np.sin(2 * math.pi * self.frequency * np.asarray(t, dtype=float) + self.phase)
@@ -224,6 +236,11 @@ class Revolution:
             raise SceneError(f"motion.revolution: radius {self.radius} m must be > 0")
         if not self.ramp_time >= 0:
             raise SceneError(f"motion.revolution: ramp_time {self.ramp_time} s must be >= 0")
+        check_range(self.radius, "turret radius", "motion.revolution", "radius")
+        check_range(self.omega, "angular speed", "motion.revolution", "omega")
+        check_range(self.ratio, "turret ratio", "motion.revolution", "ratio")
+        check_range(self.phase, "angle", "motion.revolution", "phase")
+        check_range(self.ramp_time, "time", "motion.revolution", "ramp_time")
         object.__setattr__(self, "stated", units.check_stated(self.stated, "motion.revolution",
                                                               {"omega": ("rpm",)}))
 

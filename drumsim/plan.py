@@ -12,6 +12,12 @@ run; a bed that settles into many more contacts than it starts with runs slower 
 
 A run whose estimate exceeds :data:`LONG_RUN` seconds warns before it starts (:func:`warn_if_long`,
 called by :func:`drumsim.run`), with the estimate; a plan is cheap enough to ask for first.
+
+**The budget.** A run whose plan asks for more than :data:`BUDGET` (balls, steps, particle-steps,
+memory held by the result) is refused with a :class:`~drumsim.errors.BudgetError` that gives the
+estimate and what sets it, before anything is allocated or stepped, unless it is asked for with
+``allow_long=True`` (``drumsim run --allow-long``). :func:`check_budget` is that check; ``run`` and
+``plan`` call it (``plan`` refuses only what it cannot plan cheaply: more balls than the budget).
 """
 from __future__ import annotations
 
@@ -29,6 +35,23 @@ LONG_RUN = 180.0
 #: only to decide whether a run may be long enough to be worth calibrating (README: hertz does
 #: 13-19 M; pymunk's steps are ~100x larger but several times dearer).
 NOMINAL_THROUGHPUT = {"hertz": 20e6, "pymunk": 2e6}
+
+@dataclass(frozen=True)
+class Budget:
+    """What a run may ask for without ``allow_long=True``. The defaults allow every bundled scene
+    and study many times over; each bound stops a different runaway: ``balls`` (a radius typed in
+    mm as m), ``steps`` (a speed or stiffness that drives the time step to nothing), ``particle_steps``
+    (balls x steps: about 1.5 h of hertz at its nominal 2e7 particle-steps/s, 14 h of pymunk at
+    2e6), ``memory`` [bytes] (frames held in memory; streamed frames do not count)."""
+
+    balls: int = 100_000
+    steps: float = 1e8
+    particle_steps: float = 1e11
+    memory: float = 4e9
+
+
+#: The default budget of a run (see :class:`Budget`).
+BUDGET = Budget()
 
 _FRAME_SCALARS = 14  # time, chamber angle, offset (2), angular velocity, velocity (2), 7 energies/work/torque
 _IMPACT_ROW = 7 * 8  # bytes: time, i, j, kind, normal speed, position (2)
@@ -54,6 +77,7 @@ class Plan:
     result_bytes: int  # size of the Result's frames in memory [bytes]; impact rows (56 B each) come on top
     wall_time: float  # s, ESTIMATED wall time of the run (settling included), from the calibration
     calibration: dict[str, float] = field(default_factory=dict)  # steps timed, wall seconds, s per step
+    over_budget: tuple[str, ...] = ()  # what goes past BUDGET (then run() needs allow_long=True)
 
     @property
     def seconds_per_step(self) -> float:
@@ -77,16 +101,20 @@ class Plan:
             ("wall time (estimate)", f"~{_duration(self.wall_time)} at {self.seconds_per_step * 1e6:.3g} us/step "
                                      f"(timed over {int(self.calibration.get('steps', 0)):,} steps)"),
         ]
+        rows.append(("budget", "over: " + "; ".join(self.over_budget) + " (run with allow_long=True)"
+                     if self.over_budget else "within (balls, steps, particle-steps, memory)"))
         width = max(len(k) for k, _ in rows)
         return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
 def plan(scene: Any = None, backend: str = "hertz", duration: float | None = None, frame_dt: float | None = None,
          dt: float | None = None, seed: int = 0, options: dict[str, Any] | None = None,
-         calibrate: bool = True, calibration_seconds: float = 1.0) -> Plan:
+         calibrate: bool = True, calibration_seconds: float = 1.0, allow_long: bool = False) -> Plan:
     """The :class:`Plan` of ``drumsim.run(scene, backend, duration, frame_dt, dt, seed, options)``.
 
-    Refuses what the run would refuse (bad scene, effect, option, dt), with the same errors.
+    Refuses what the run would refuse (bad scene, effect, option, dt), with the same errors, and a
+    scene with more balls than :data:`BUDGET` allows (placing them is the runaway) unless
+    ``allow_long``; steps and memory past the budget are reported in ``over_budget``.
     ``calibrate=False`` skips the timing (wall_time is then NaN).
     """
     from .backends import check_scene, get_backend
@@ -109,22 +137,60 @@ def plan(scene: Any = None, backend: str = "hertz", duration: float | None = Non
         raise TimeStepError(f"dt {dt} s must be > 0 and finite (or None: the backend's stable choice)")
     cls = get_backend(backend)
     check_scene(scene, cls)
+    check_budget(cls.name, balls=scene.n_balls, allow_long=allow_long)
     balls = initial_balls(scene, seed)
     sim = cls(scene, balls, dt=dt, options=options)
     step = sim.dt
+    if frame_dt < step:
+        raise TimeStepError(f"frame_dt {frame_dt:.4g} s is below the time step {step:.4g} s of backend "
+                            f"'{cls.name}' (allowed: frame_dt >= dt); frames would repeat")
     bounds, speed = _bounds(sim)
     limited_by = "requested" if dt is not None else (min(bounds, key=bounds.get) if bounds else "backend")
     frames = frame_count(duration, frame_dt)
     settle = scene.initial.settle_duration
     steps = int(math.ceil((frames - 1) * frame_dt / step - 1e-9))
     settle_steps = int(math.ceil(settle / step - 1e-9)) if settle > 0 else 0
-    cal = _calibrate(sim, settle_steps + steps, calibration_seconds) if calibrate else {}
-    per_step = cal.get("seconds_per_step", math.nan)
     n = balls.n
     result_bytes = 8 * (frames * (6 * n + _FRAME_SCALARS) + 4 * n)
+    over = check_budget(cls.name, balls=n, steps=float(steps + settle_steps), dt=step, memory=float(result_bytes),
+                        allow_long=True, why_dt=limited_by)
+    cal = _calibrate(sim, settle_steps + steps, calibration_seconds) if calibrate else {}
+    per_step = cal.get("seconds_per_step", math.nan)
     return Plan(scene=scene.name, backend=cls.name, dt=step, dt_requested=dt is not None, bounds=bounds,
                 limited_by=limited_by, impact_speed=speed, balls=n, duration=duration, settle_duration=settle,
-                steps=steps, settle_steps=settle_steps, frames=frames, result_bytes=result_bytes, wall_time=per_step * (settle_steps + steps), calibration=cal)
+                steps=steps, settle_steps=settle_steps, frames=frames, result_bytes=result_bytes,
+                wall_time=per_step * (settle_steps + steps), calibration=cal, over_budget=tuple(over))
+
+
+def check_budget(backend: str, *, balls: int, steps: float | None = None, dt: float | None = None,
+                 memory: float | None = None, allow_long: bool = False, why_dt: str = "",
+                 memory_hint: str = "", budget: Budget | None = None) -> list[str]:
+    """What of ``balls``, ``steps`` (settling included; time step ``dt`` [s]) and ``memory`` [bytes]
+    goes past ``budget`` (default :data:`BUDGET`), as sentences with the estimate. Raises BudgetError
+    naming them unless ``allow_long``; returns them (empty if none)."""
+    from .errors import BudgetError
+
+    budget = BUDGET if budget is None else budget
+    over = []
+    rate = NOMINAL_THROUGHPUT.get(backend, 2e6)
+    if balls > budget.balls:
+        over.append(f"{balls:,} balls (budget {budget.balls:,}; placing them alone takes a lattice of as many sites)")
+    if steps is not None:
+        work = steps * max(balls, 1)
+        when = f"dt = {dt:.3g} s{(': ' + why_dt) if why_dt else ''}" if dt else ""
+        if steps > budget.steps:
+            over.append(f"{steps:.3g} steps ({when}; budget {budget.steps:.3g})")
+        if work > budget.particle_steps:
+            over.append(f"{work:.3g} particle-steps (budget {budget.particle_steps:.3g}), about "
+                        f"{_duration(work / rate)} at the nominal {rate:.3g} particle-steps/s of '{backend}'")
+    if memory is not None and memory > budget.memory:
+        over.append(f"{_size(memory)} of frames in memory (budget {_size(budget.memory)})"
+                    f"{('; ' + memory_hint) if memory_hint else ''}")
+    if over and not allow_long:
+        raise BudgetError("this run asks for more than its budget: " + "; ".join(over) +
+                          ". Check the scene's values, or pass allow_long=True (drumsim run --allow-long) "
+                          "to run it anyway")
+    return over
 
 
 def warn_if_long(scene: Any, backend: str, duration: float, frame_dt: float, dt: float | None, seed: int,

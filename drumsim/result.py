@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable
@@ -22,7 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .effects.contact import effective_mass
-from .errors import DrumsimError
+from .errors import DrumsimError, ResultFileError
 from .geometry import CONTACT_CLASSES
 
 #: The per-ball frame fields a run can record (name -> shape of one ball's value).
@@ -439,8 +441,14 @@ class Result:
     def save(self, path: str | Path) -> Path:
         """Write ``path`` (.npz): every array, plus ``meta`` as a JSON string. No pickle. Frames
         streamed to ``.npy`` files during the run stay there: the .npz names them (relative to its
-        folder) and :func:`load_result` maps them."""
+        folder) and :func:`load_result` maps them. Written atomically (:func:`write_npz`): a kill
+        during the write leaves the previous file, never a truncated one."""
         path = Path(path)
+        write_npz(path, self.to_arrays(path.parent))
+        return path
+
+    def to_arrays(self, folder: str | Path) -> dict[str, np.ndarray]:
+        """The arrays :meth:`save` writes, streamed files named relative to ``folder``."""
         meta = dict(self.meta)
         streamed = dict(meta.get("streamed", {}))
         arrays: dict[str, np.ndarray] = {}
@@ -451,7 +459,7 @@ class Result:
             if f.name in streamed:
                 if isinstance(value, np.memmap):
                     value.flush()
-                streamed[f.name] = os.path.relpath(os.path.abspath(streamed[f.name]), path.parent.resolve())
+                streamed[f.name] = os.path.relpath(os.path.abspath(streamed[f.name]), Path(folder).resolve())
                 continue
             arrays[f.name] = value
         if streamed:
@@ -461,18 +469,66 @@ class Result:
             if getattr(self, name) is not None:
                 arrays.update(_record_arrays(name, getattr(self, name)))
         arrays["meta_json"] = np.array(json.dumps(meta, default=_json_default))
-        with open(path, "wb") as fh:
+        return arrays
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` to the .npz ``path`` atomically: into a temporary file beside it, flushed
+    to disk (fsync), then renamed over ``path`` (and the folder synced), so that a crash or kill at
+    any moment leaves either the old file or the new one, whole. Raises ResultFileError if the
+    folder cannot be written."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
-        return path
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ResultFileError(f"cannot write {path}: {exc.strerror or exc}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    try:
+        fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:  # some file systems cannot sync a folder; the rename is done either way
+        pass
+    return path
 
 
 def load_result(path: str | Path) -> Result:
     """Read a result written by :meth:`Result.save` (``allow_pickle=False``); streamed frames are
-    opened memory-mapped (read-only) from the ``.npy`` files the .npz names."""
+    opened memory-mapped (read-only) from the ``.npy`` files the .npz names. A missing, truncated,
+    corrupted or foreign file raises :class:`~drumsim.errors.ResultFileError`."""
     path = Path(path)
+    if not path.exists():
+        raise ResultFileError(f"{path}: no such result file")
+    if not path.is_file():
+        raise ResultFileError(f"{path} is not a file (a result is one .npz file)")
+    try:
+        return _load_result(path)
+    except ResultFileError:
+        raise
+    except (OSError, EOFError, ValueError, KeyError, TypeError, IndexError, zipfile.BadZipFile, zlib.error,
+            json.JSONDecodeError, UnicodeDecodeError, RecursionError, MemoryError) as exc:
+        raise ResultFileError(f"{path} is not a readable drumsim result (truncated, corrupted or not written "
+                              f"by Result.save): {type(exc).__name__}: {exc}") from None
+
+
+def _load_result(path: Path) -> Result:
     with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta_json"]))
         files = set(data.files)
+        if "meta_json" not in files or "times" not in files:
+            raise ResultFileError(f"{path} is an .npz file but not a drumsim result (no meta_json or times)")
+        meta = json.loads(str(data["meta_json"]))
+        if not isinstance(meta, dict):
+            raise ResultFileError(f"{path}: its meta_json is not a table")
         impacts = Impacts(**{name: data[f"impacts.{name}"] for name in _ROWS},
                           min_speed=float(data["impacts.min_speed"]) if "impacts.min_speed" in files else 0.0)
         hist = _read_record(ImpactHistogram, "impact_histogram", data)
@@ -484,10 +540,29 @@ def load_result(path: str | Path) -> Result:
     for name, rel in meta.get("streamed", {}).items():
         file = path.parent / rel
         if not file.exists():
-            raise DrumsimError(f"{path}: its {name} were streamed to {file}, which is missing")
+            raise ResultFileError(f"{path}: its {name} were streamed to {file}, which is missing")
         meta["streamed"][name] = str(file)
         kw[name] = np.load(file, mmap_mode="r", allow_pickle=False)[:n_frames]
+    _check_shapes(path, kw)
     return Result(**kw, impacts=impacts, impact_histogram=hist, parts=parts, meta=meta, contact_forces=contacts)
+
+
+def _check_shapes(path: Path, kw: dict[str, Any]) -> None:
+    """Refuse a file whose arrays do not fit together (F frames, N balls)."""
+    f = len(kw["times"])
+    radii = kw.get("radii")
+    if radii is None or np.ndim(radii) != 1:
+        raise ResultFileError(f"{path}: no radii (N,) in it")
+    n = len(radii)
+    shapes = {"positions": (f, n, 2), "velocities": (f, n, 2), "angles": (f, n), "spins": (f, n),
+              "species": (n,), "masses": (n,), "inertias": (n,), "chamber_angle": (f,), "chamber_offset": (f, 2),
+              "kinetic_energy_translational": (f,), "potential_energy": (f,), "chamber_work": (f,),
+              "dissipated_energy": (f,), "chamber_torque": (f,)}
+    for name, shape in shapes.items():
+        a = kw.get(name)
+        if a is not None and tuple(np.shape(a)) != shape:
+            raise ResultFileError(f"{path}: {name} has shape {tuple(np.shape(a))}, expected {shape} "
+                                  f"for {f} frames of {n} balls (a truncated or corrupted file?)")
 
 
 def _record_arrays(prefix: str, record: Any) -> dict[str, np.ndarray]:

@@ -24,6 +24,7 @@ from . import units
 from .errors import SceneError, check_field_types
 from .materials import PRESETS, Material, PairOverride, PairProperties, pair_properties
 from .motion import STANDARD_GRAVITY, Motion
+from .ranges import check_range
 from .units import Stated
 
 #: Solid fraction of a randomly packed bed of equal disks (Berryman, Phys. Rev. A 27, 1053 (1983):
@@ -105,6 +106,8 @@ class RadiusDistribution:
             raise _err(f"radius: std {self.std} m must be >= 0")
         if not self.minimum > 0:
             raise _err(f"radius: smallest radius {self.minimum:.6g} m must be > 0 ({self.kind} distribution)")
+        check_range(self.minimum, "ball radius", "radius", f"smallest radius ({self.kind} distribution)")
+        check_range(self.maximum, "ball radius", "radius", f"largest radius ({self.kind} distribution)")
 
     @property
     def minimum(self) -> float:
@@ -160,6 +163,7 @@ class Species:
             raise _err(f"{where}: give exactly one of count (balls) or fill (bed fraction of the chamber)")
         if self.count is not None and (int(self.count) != self.count or self.count < 0):
             raise _err(f"{where}: count {self.count} must be a whole number >= 0")
+        check_range(self.count, "count", where)
         if self.fill is not None and not (0.0 < self.fill <= MAX_FILL):
             raise _err(f"{where}: fill {self.fill} must be in (0, {MAX_FILL}]")
 
@@ -177,9 +181,15 @@ class Ball:
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _vec2(self.position, "ball position"))
         object.__setattr__(self, "velocity", _vec2(self.velocity, "ball velocity"))
-        check_field_types(self, f"ball of '{self.species}'")
+        where = f"ball of '{self.species}'"
+        check_field_types(self, where)
         if self.radius is not None and not self.radius > 0:
-            raise _err(f"ball of '{self.species}': radius {self.radius} m must be > 0")
+            raise _err(f"{where}: radius {self.radius} m must be > 0")
+        check_range(self.radius, "ball radius", where, "radius")
+        for x in self.position:
+            check_range(x, "position", where, "position")
+        check_range(math.hypot(*self.velocity), "speed", where, "speed |velocity|")
+        check_range(self.spin, "spin", where)
 
 
 @dataclass(frozen=True)
@@ -196,6 +206,7 @@ class InitialState:
         check_field_types(self, "initial")
         if self.settle_time is not None and not self.settle_time >= 0:
             raise _err(f"initial.settle_time {self.settle_time} s must be >= 0")
+        check_range(self.settle_time, "time", "initial", "settle_time")
 
     @property
     def settle_duration(self) -> float:
@@ -229,6 +240,11 @@ class Lifter:
             raise _err(f"chamber.lifters: count {self.count} must be a whole number >= 1")
         if not self.width >= 0:
             raise _err(f"chamber.lifters: width {self.width} m must be >= 0")
+        check_range(self.count, "lifter count", "chamber.lifters", "count")
+        check_range(self.height, "size", "chamber.lifters", "height")
+        if self.width:
+            check_range(self.width, "size", "chamber.lifters", "width")
+        check_range(self.angle, "angle", "chamber.lifters", "angle")
 
 
 @dataclass(frozen=True)
@@ -245,6 +261,9 @@ class Obstacle:
         check_field_types(self, f"obstacle '{self.name}'")
         if not self.radius > 0:
             raise _err(f"obstacle '{self.name}': radius {self.radius} m must be > 0")
+        for x in self.center:
+            check_range(x, "position", f"obstacle '{self.name}'", "center")
+        check_range(self.radius, "size", f"obstacle '{self.name}'", "radius")
 
 
 @dataclass(frozen=True)
@@ -261,6 +280,9 @@ class FlatWall:
         check_field_types(self, "chamber.walls")
         if self.start == self.end:
             raise _err(f"chamber.walls: wall from {self.start} to {self.end} has zero length")
+        for x in (*self.start, *self.end):
+            check_range(x, "position", "chamber.walls", "end point")
+        check_range(math.dist(self.start, self.end), "size", "chamber.walls", "length")
 
 
 CHAMBER_SHAPES = ("circle", "polygon", "open")
@@ -301,8 +323,15 @@ class Chamber:
             raise _err(f"chamber.shape '{self.shape}' is unknown (allowed: {', '.join(CHAMBER_SHAPES)})")
         if self.shape != "open" and not self.radius > 0:
             raise _err(f"chamber.radius {self.radius} m must be > 0")
+        if self.shape != "open":
+            check_range(self.radius, "chamber radius", "chamber", "radius")
+        check_range(self.orientation, "angle", "chamber", "orientation")
+        check_range(self.depth, "length", "chamber", "depth")
+        check_range(self.length, "length", "chamber", "length")
         if self.shape == "polygon" and (int(self.sides) != self.sides or self.sides < 3):
             raise _err(f"chamber.sides {self.sides} must be a whole number >= 3 for a polygon")
+        if self.shape == "polygon":
+            check_range(self.sides, "sides", "chamber", "sides")
         if self.shape != "polygon" and self.sides:
             raise _err(f"chamber.sides {self.sides} is only for shape 'polygon' (shape is '{self.shape}')")
         if self.shape == "open" and self.lifters:
@@ -312,6 +341,9 @@ class Chamber:
         for lifter in self.lifters:
             if lifter.height >= self.inscribed_radius:
                 raise _err(f"chamber.lifters: height {lifter.height} m must be < the inscribed "
+                           f"radius {self.inscribed_radius:.4g} m")
+            if lifter.width >= self.inscribed_radius:
+                raise _err(f"chamber.lifters: width {lifter.width} m must be < the inscribed "
                            f"radius {self.inscribed_radius:.4g} m")
         for ob in self.obstacles:
             reach = math.hypot(*ob.center) + ob.radius
@@ -387,6 +419,8 @@ class Scene:
         if len(set(names)) != len(names):
             raise _err(f"species: names must be unique (got {names})")
         for e in self.effects:
+            if not isinstance(e, str):
+                raise _err(f"effects: {e!r} must be an effect's name (allowed: {', '.join(EFFECTS)})")
             if e not in EFFECTS:
                 raise _err(f"effects: '{e}' is unknown (allowed: {', '.join(EFFECTS)})")
         if len(set(self.effects)) != len(self.effects):
@@ -407,10 +441,13 @@ class Scene:
                            f"(presets: {', '.join(sorted(PRESETS))})")
             own[name] = PRESETS[name]
         object.__setattr__(self, "materials", tuple(own[k] for k in sorted(own)))
+        check_range(math.hypot(*self.gravity), "gravity", "", "gravity |g|")
         if not self.duration > 0:
             raise _err(f"duration {self.duration} s must be > 0")
+        check_range(self.duration, "time", "", "duration")
         if not (0 < self.frame_dt <= self.duration):
             raise _err(f"frame_dt {self.frame_dt} s must be in (0, duration = {self.duration} s]")
+        check_range(self.frame_dt, "frame interval", "", "frame_dt")
         species_names = set(names)
         for b in self.initial.balls:
             if b.species not in species_names:
@@ -420,6 +457,9 @@ class Scene:
         if not self.initial.balls:
             if self.chamber.shape == "open":
                 raise _err("initial: an open chamber has no inside to fill; place balls explicitly")
+            smallest = min(s.radius.minimum for s in self.species)
+            check_range(self.chamber.radius / smallest, "chamber/ball radius ratio", "species",
+                        f"chamber radius {self.chamber.radius:g} m / smallest ball radius {smallest:g} m =")
             self._check_fill()
 
     # -- derived quantities (pure functions of the data) -------------------------------------
@@ -499,12 +539,29 @@ class Scene:
         return solid / RANDOM_CLOSE_PACKING_2D / area
 
     def _check_fill(self) -> None:
+        """The bed must fit: at most MAX_FILL of the chamber's area (a species given by its fill
+        counts with that fill, not with the rounding of its ball count), and no more balls than
+        random placement can place (:func:`drumsim.initial.placement_capacity`)."""
         area = self.chamber.area
-        fill = self.fill_fraction
-        if fill > MAX_FILL:
+        if not area > 0:
+            raise _err(f"chamber: no free area inside the wall ({area:.4g} m^2: the obstacles fill it)")
+        counts = self.ball_counts()
+        fill = sum(s.fill if s.fill is not None else n * math.pi * s.radius.mean_square / RANDOM_CLOSE_PACKING_2D / area
+                   for s, n in zip(self.species, counts))
+        if fill > MAX_FILL * (1 + 1e-12):
             raise _err(f"species: the balls cannot fit: their bed ({fill * area:.4g} m^2 at random close packing) "
-                       f"would take {fill:.1%} of the chamber's free area {area:.4g} m^2 "
+                       f"would take {fill:.4%} of the chamber's free area {area:.4g} m^2 "
                        f"(allowed: at most {MAX_FILL:.1%})")
+        n = sum(counts)
+        if n == 0:
+            raise _err("species: the scene has no balls (every count is 0; give a count or fill, or initial.balls)")
+        from .initial import placement_capacity
+
+        room = placement_capacity(self)
+        if room is not None and n > room:
+            raise _err(f"species: the balls cannot fit: {n} balls of radius up to {self.max_radius:.4g} m, and random "
+                       f"placement has room for only {room} in this chamber (bed fill {fill:.3g}; at most about "
+                       f"{fill * room / n:.3g} fits); lower count or fill")
 
     # -- TOML (drumsim.scene_io) --------------------------------------------------------------
 

@@ -60,16 +60,27 @@ def load_scene(name_or_path: str | Path) -> Scene:
         if not path.exists():
             raise SceneError(f"scene '{name_or_path}' is neither a file nor a bundled scene "
                              f"(bundled: {', '.join(bundled_scenes())})")
+    if path.is_dir():
+        raise SceneError(f"scene {path} is a folder; give a .toml file or a bundled scene's name")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SceneError(f"scene file {path} does not exist") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"scene file {path} is not UTF-8 text (TOML is): byte {exc.start} is "
+                         f"{exc.object[exc.start:exc.start + 1]!r}") from None
+    except OSError as exc:
+        raise SceneError(f"scene file {path} cannot be read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"scene file {path} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(f"scene file {path} nests arrays or tables too deeply to be a scene") from None
     try:
         return scene_from_dict(data)
     except SceneError as exc:
         raise SceneError(f"{path.name}: {exc}") from None
+    except RecursionError:
+        raise SceneError(f"{path.name}: a value nests arrays or tables too deeply to be a scene") from None
 
 
 def bundled_scenes() -> list[str]:

@@ -313,7 +313,8 @@ def drum() -> Scene:
 
 
 def test_equal_seeds_give_identical_results():
-    a, b, c = run_fake(drum(), seed=3), run_fake(drum(), seed=3), run_fake(drum(), seed=4)
+    # the fake flies the balls through the drum's wall (free flight is all it does): health off
+    a, b, c = (run_fake(drum(), seed=s, health=False) for s in (3, 3, 4))
     assert_same_run(a, b)
     assert not np.allclose(a.positions, c.positions)
 
@@ -407,8 +408,8 @@ def test_resume_after_ctrl_c_continues_to_the_uninterrupted_run(tmp_path):
     assert partial.n_frames == 16
     # the checkpoint pairs the 16 frames with the state at the last of them, not the state caught
     # half-way through the interrupted advance (step 155)
-    with np.load(tmp_path / "ck.state.npz") as state:
-        assert int(state["steps"][0]) == 150
+    with np.load(path) as data:  # the checkpoint holds the backend state beside the frames
+        assert int(data["state.steps"][0]) == 150
     resumed = drumsim.run(resume=path, progress=False)
     assert resumed.meta["complete"] and not resumed.meta["interrupted"]
     assert resumed.meta["steps"] == whole.meta["steps"] and resumed.meta["options"] == LOAD
@@ -458,6 +459,8 @@ def test_resume_needs_a_backend_state(tmp_path):
     path = tmp_path / "ck.npz"
     run_fake(backend="fake_nostate", checkpoint=path)
     assert path.exists() and not (tmp_path / "ck.state.npz").exists()
+    with np.load(path) as data:
+        assert not any(k.startswith("state.") for k in data.files)
     with pytest.raises(BackendError, match="no backend state"):
         drumsim.run(resume=path, progress=False)
 

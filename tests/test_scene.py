@@ -318,13 +318,13 @@ def test_unknown_scene_name_lists_the_bundled_ones(tmp_path):
         load_scene(tmp_path / "missing.toml")
 
 
-def test_a_count_the_placement_lattice_cannot_hold_is_refused_at_placement():
+def test_a_count_the_placement_lattice_cannot_hold_is_refused_by_validation():
     # 30 balls of 3 mm in a 20 mm drum pass the bed-area check (84 % of the area, below MAX_FILL)
-    # but the loose placement lattice, kept 1.05 r off the wall, has fewer free sites.
-    scene = Scene(name="tight", chamber=Chamber(radius=0.02),
-                  species=(Species("m", RadiusDistribution.fixed(0.003), "steel", count=30),))
+    # but the placement lattice, kept off the wall, has fewer free sites: validation counts them
+    # (issue 17: the limit validation applies is the one placement can meet)
     with pytest.raises(SceneError) as info:
-        initial_balls(scene)
+        Scene(name="tight", chamber=Chamber(radius=0.02),
+              species=(Species("m", RadiusDistribution.fixed(0.003), "steel", count=30),))
     message = str(info.value)
     assert "cannot fit" in message and "30 balls" in message and "radius up to 0.003 m" in message
     assert "only" in message and "lower count or fill" in message

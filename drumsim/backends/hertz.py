@@ -108,7 +108,8 @@ class HertzBackend(Backend):
             in_range(0.0, STABLE_RAYLEIGH_FRACTION), f"(0, {STABLE_RAYLEIGH_FRACTION}]"),
         "impact_speed": BackendOption(
             None, "highest expected impact speed [m/s] for the time step (None: estimated from the scene)",
-            lambda v: v is None or (isinstance(v, (int, float)) and v > 0), "None or > 0"),
+            lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= 1e4),
+            "None or in (0, 1e4] m/s"),
         "skin": BackendOption(
             0.5, "neighbour-list skin as a fraction of the smallest radius (larger: fewer rebuilds, more pairs)",
             in_range(0.0, 4.0), "(0, 4]"),
@@ -124,8 +125,11 @@ class HertzBackend(Backend):
             "(Result.contact_forces); off costs nothing (compiled out)",
             lambda v: isinstance(v, bool), "True or False"),
         "chunk": BackendOption(
-            2000, "steps per call into the compiled kernel",
+            2000, "steps per call into the compiled kernel (speed only: results do not depend on it)",
             whole_number(1, 10**9), "whole number >= 1"),
+        "debug_unchecked_dt": BackendOption(
+            False, "debug only: accept a dt above the stable limit (to see the health monitor catch it)",
+            lambda v: isinstance(v, bool), "True or False"),
     }
 
     def __init__(self, scene: Scene, balls: InitialBalls, *, dt: float | None = None,
@@ -136,7 +140,7 @@ class HertzBackend(Backend):
         self._k = kern
         opt = self.option_values
         self.limits = time_step_limits(scene, balls, opt["impact_speed"])
-        if dt is not None and dt > self.limits["dt_limit"]:
+        if dt is not None and dt > self.limits["dt_limit"] and not opt["debug_unchecked_dt"]:
             raise TimeStepError(
                 f"dt {dt:.4g} s is above the stable limit {self.limits['dt_limit']:.4g} s of backend 'hertz' "
                 f"for this scene (allowed: 0 < dt <= min({STABLE_CONTACT_FRACTION} t_c, "
@@ -213,6 +217,7 @@ class HertzBackend(Backend):
         self._steps = 0
         self._pose_override: tuple[float, float, float] | None = None  # angle, offx, offy when settling
         self._started = False
+        self._ff = None  # without contacts: (x, v, angle, step count) the parabola starts from
 
     # -- Backend interface ------------------------------------------------------------------
 
@@ -237,6 +242,7 @@ class HertzBackend(Backend):
         self._pose_override = None
         self._origin, self._count, self._steps = 0.0, 0, 0
         self.th[:] = 0.0  # ball angles count from t = 0
+        self._ff = None  # free flight restarts its parabola at t = 0
         self.diag[:2] = 0.0
         self.imp_n[0] = 0
         self.contacts_n[0] = 0
@@ -310,7 +316,37 @@ class HertzBackend(Backend):
     def state(self) -> dict[str, np.ndarray]:
         out = {k: getattr(self, k).copy() for k in self._STATE}
         out["clock"] = np.array([self._origin, float(self._count), float(self._started), float(self._steps)])
+        if self._ff is not None:
+            out.update(ff_x=self._ff[0].copy(), ff_v=self._ff[1].copy(), ff_th=self._ff[2].copy(),
+                       ff_count=np.array([self._ff[3]]))
         return out
+
+    def _check_state(self, state: dict[str, np.ndarray]) -> None:
+        """Refuse a state that is not of this scene's balls and surfaces before it is used: the
+        kernels index arrays with it, and a foreign neighbour list would read out of bounds."""
+        n, n_surf = len(self.r), self.geometry.n_surfaces
+        missing = [k for k in (*self._STATE, "clock") if k not in state]
+        if missing:
+            raise BackendError(f"backend 'hertz': the state lacks {', '.join(missing)}")
+        expect = {"x": (n, 2), "v": (n, 2), "th": (n,), "w": (n,), "acc": (n, 2), "alpha": (n,), "x_ref": (n, 2),
+                  "xb_ref": (n, 2), "nb_start": (n + 1,), "wc_n": (n,), "clock": (4,)}
+        for k, shape in expect.items():
+            if np.shape(state[k]) != shape:
+                raise BackendError(f"backend 'hertz': the state's {k} has shape {np.shape(state[k])}, this scene "
+                                   f"needs {shape} ({n} balls): it is another scene's state")
+        start, j = np.asarray(state["nb_start"]), np.asarray(state["nb_j"])
+        cap = len(j)
+        ok = (start[0] == 0 and np.all(np.diff(start) >= 0) and start[-1] <= cap
+              and len(state["nb_h"]) == cap and len(state["nb_on"]) == cap
+              and np.all((j[:start[-1]] >= 0) & (j[:start[-1]] < n)))
+        wc_s, wc_n = np.asarray(state["wc_s"]), np.asarray(state["wc_n"])
+        ok = ok and wc_s.ndim == 2 and len(wc_s) == n and np.all((wc_n >= 0) & (wc_n <= wc_s.shape[1]))
+        used = np.arange(wc_s.shape[1] if wc_s.ndim == 2 else 0)[None, :] < wc_n[:, None]
+        ok = ok and np.all((wc_s[used] >= 0) & (wc_s[used] < n_surf)) and len(state["wc_h"]) == wc_s.size \
+            and np.shape(state["wc_on"]) == wc_s.shape
+        if not ok:
+            raise BackendError("backend 'hertz': the state's neighbour or wall lists do not fit this scene "
+                               f"({n} balls, {n_surf} surfaces): it is another scene's state")
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         state = dict(state)
@@ -320,8 +356,13 @@ class HertzBackend(Backend):
             now, steps, started = state["clock"][:3]
             state["clock"] = np.array([now, 0.0, started, steps])
             state["counters"] = np.asarray(state["counters"])[:2]
+        self._check_state(state)
         for k in self._STATE:
             setattr(self, k, np.array(state[k]))
+        self._ff = None
+        if "ff_x" in state:
+            self._ff = (np.array(state["ff_x"]), np.array(state["ff_v"]), np.array(state["ff_th"]),
+                        int(state["ff_count"][0]))
         if self.nb_h.shape[-1] != self._h or self.wc_h.shape[-1] != self._h:
             raise BackendError(f"backend 'hertz': the checkpoint keeps {self.nb_h.shape[-1]} history values a "
                                f"contact, this run {self._h} (record_contact_forces must be as it was)")
@@ -424,41 +465,194 @@ class HertzBackend(Backend):
         if not self._started:
             self._initial_forces()
         n_total = int(math.ceil((t_end - self.time) / self._dt - 1e-9))
-        k = self._k
+        if n_total <= 0:
+            return
+        start = self._snapshot()  # to find, on a breach, the step and the contact that caused it
         chunk = self.option_values["chunk"]
-        fric, mur = self._friction(), (self.mur if self._rolling_on else None)
         while n_total > 0:
-            n = min(chunk, n_total)
-            # step times from the global step count: origin + (count + 1..n) dt
-            path = self._path(self._origin + self._dt * np.arange(self._count + 1, self._count + n + 1, dtype=float))
-            if not self._contact_on:
-                done, status = self._free_flight(n), k.DONE
-            else:
-                done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1], self._normal(),
-                                           fric, mur, self._pairs(), self._walls(), self._neighbours(), self._log(),
-                                           self._record(), self._scratch)
-            self._count += done
-            self._steps += done
-            n_total -= done
-            if status != k.DONE:
-                self._grow(status)
-            self._check_health()
+            n_total -= self._run(min(chunk, n_total))
+            if self._unhealthy():
+                self._raise_unhealthy(start)
+
+    def _run(self, n: int) -> int:
+        """One kernel call of up to ``n`` steps (fewer if a buffer filled, which it then grows);
+        returns the steps taken."""
+        k = self._k
+        # step times from the global step count: origin + (count + 1..n) dt
+        path = self._path(self._origin + self._dt * np.arange(self._count + 1, self._count + n + 1, dtype=float))
+        if not self._contact_on:
+            done, status = self._free_flight(n), k.DONE
+        else:
+            done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1], self._normal(),
+                                       self._friction(), self.mur if self._rolling_on else None, self._pairs(),
+                                       self._walls(), self._neighbours(), self._log(), self._record(), self._scratch)
+        self._count += done
+        self._steps += done
+        if status != k.DONE:
+            self._grow(status)
+        return done
 
     def _free_flight(self, n: int) -> int:
-        """No contacts: the exact parabola, n steps (velocity Verlet is exact for constant force)."""
-        dt = self._dt
-        self.x += n * dt * self.v + 0.5 * (n * dt) ** 2 * np.asarray(self._g)
-        self.v += n * dt * np.asarray(self._g)
-        self.th += n * dt * self.w
+        """No contacts: the exact parabola, n steps on (velocity Verlet is exact for constant force),
+        from the state at step ``_ff[3]`` (the start, and t = 0), so that how the steps are split
+        into calls does not change the round-off."""
+        if self._ff is None:
+            self._ff = (self.x.copy(), self.v.copy(), self.th.copy(), self._count)
+        x0, v0, th0, c0 = self._ff
+        t = (self._count + n - c0) * self._dt
+        self.x[:] = x0 + t * v0 + 0.5 * t * t * np.asarray(self._g)
+        self.v[:] = v0 + t * np.asarray(self._g)
+        self.th[:] = th0 + t * self.w
         return n
 
-    def _check_health(self) -> None:
+    # -- health: the backend's own guard, between frames (drumsim.health checks every frame) ----
+
+    @property
+    def overlap_limit(self) -> float:
+        """The largest overlap / radius accepted (option ``max_overlap``)."""
+        return float(self.option_values["max_overlap"])
+
+    @property
+    def max_overlap_ratio(self) -> float:
+        """The largest overlap / radius of any contact so far, settling included (from the kernel)."""
+        return float(self.diag[2])
+
+    def _snapshot(self) -> dict[str, np.ndarray]:
+        out = self.state()
+        out["imp_n"] = self.imp_n.copy()
+        out["contacts_n"] = self.contacts_n.copy()
+        return out
+
+    def _unhealthy(self) -> bool:
+        return bool(self.diag[2] > self.option_values["max_overlap"]) or not (
+            np.isfinite(self.x).all() and np.isfinite(self.v).all())
+
+    def _raise_unhealthy(self, start: dict[str, np.ndarray]) -> None:
+        """Replay from ``start`` (the state when this advance began: the step times are global, so
+        the replay takes the very same steps) to the first step that breaks the guard, and raise a
+        HealthError naming that step's worst contact and what would help."""
+        from ..errors import HealthError
+        from ..health import Breach, describe, worst_contact
+
+        target = self._count
+        chunk = self.option_values["chunk"]
+        self._restore_snapshot(start)
+        before = start
+        while self._count < target and not self._unhealthy():
+            before = self._snapshot()
+            self._run(min(chunk, target - self._count))
+        self._restore_snapshot(before)
+        while self._count < target and not self._unhealthy():
+            self._run(1)
+        t = self.time
         if not (np.isfinite(self.x).all() and np.isfinite(self.v).all()):
-            raise BackendError(f"backend 'hertz': the state became non-finite near t = {self.time:.6g} s "
-                               f"(dt = {self._dt:.4g} s); lower dt or dt_fraction")
-        limit = self.option_values["max_overlap"]
-        if self.diag[2] > limit:
-            raise BackendError(
-                f"backend 'hertz': an overlap reached {self.diag[2]:.1%} of a ball radius near t = {self.time:.6g} s "
-                f"(allowed: max_overlap = {limit:.0%}); impacts are faster than the {self.limits['impact_speed']:.3g} "
-                "m/s the time step was chosen for: pass options={'impact_speed': ...} or a smaller dt")
+            bad = ~(np.isfinite(self.x).all(axis=1) & np.isfinite(self.v).all(axis=1))
+            i = int(np.flatnonzero(bad)[0])
+            breach = Breach("non-finite", t, i, math.nan, math.nan, detail="position or velocity")
+        else:
+            path = self._path(np.array([t]))
+            c = worst_contact(self.x, self.v, self.r, self.geometry, float(path.ang[0]),
+                              np.array([path.offx[0], path.offy[0]]), float(path.om[0]),
+                              np.array([path.vx[0], path.vy[0]]))
+            if c is None:  # cannot happen when the guard tripped at this step; say what is known
+                breach = Breach("overlap", t, None, float(self.diag[2]), self.overlap_limit)
+            else:
+                other = ("ball", c.j) if c.kind == 0 else ({1: "ball-wall", 2: "ball-part"}[c.kind], c.j)
+                breach = Breach("overlap", t, c.i, c.ratio, self.overlap_limit, other=other,
+                                position=(float(self.x[c.i, 0]), float(self.x[c.i, 1])), closing_speed=c.closing_speed)
+        raise HealthError("backend 'hertz': " + describe(breach, self.scene, self.r, self.balls.species,
+                                                          self.health_advice(breach), settling=t < 0), breach)
+
+    def _restore_snapshot(self, snap: dict[str, np.ndarray]) -> None:
+        self.restore(snap)
+        self.imp_n[:] = snap["imp_n"]
+        self.contacts_n[:] = snap["contacts_n"]
+
+    def health_advice(self, breach) -> str:
+        """What would help, from the physics of the contact that tripped ``breach``
+        (:class:`drumsim.health.Breach`): a smaller step if the contact is resolved in too few steps,
+        a stiffer material or a smaller radius ratio if Hertz itself gives that overlap."""
+        from ..effects.contact import hertz_contact_time, hertz_max_overlap, hertz_stiffness
+
+        dt, lim = self._dt, self.limits
+        opt = self.option_values
+        if dt > lim["dt_limit"]:
+            return (f"the step dt = {dt:.4g} s is above the stable limit {lim['dt_limit']:.4g} s for this scene "
+                    f"(forced by option debug_unchecked_dt): use dt <= {lim['dt_limit']:.4g} s, or leave dt to "
+                    f"the backend ({auto_time_step(lim, opt):.4g} s)")
+        if breach.kind != "overlap" or breach.ball is None or breach.other is None:
+            return (f"a smaller step: dt <= {0.5 * dt:.4g} s (now {dt:.4g} s): options={{'dt_fraction': "
+                    f"{0.5 * opt['dt_fraction']:g}}}, or a higher options={{'impact_speed': ...}} than the "
+                    f"{lim['impact_speed']:.3g} m/s the step was chosen for")
+        i = breach.ball
+        mi = int(self.mat[i])
+        if breach.other[0] == "ball":
+            j = breach.other[1]
+            m_star = effective_mass(self.m[i], self.m[j])
+            r_star = effective_radius(self.r[i], 1.0 / self.r[j])
+            e_star = self.estar[mi, int(self.mat[j])]
+            r_small, r_big = min(self.r[i], self.r[j]), max(self.r[i], self.r[j])
+            heavy = max(self.m[i], self.m[j]) / min(self.m[i], self.m[j])
+        else:
+            sid = breach.other[1]
+            curv = self._surface_curvature(sid)
+            m_star, r_star = self.m[i], effective_radius(self.r[i], curv)
+            e_star = self.estar[mi, int(self.surf_mat[sid])]
+            r_small, r_big, heavy = self.r[i], self.r[i], 1.0
+        n0 = hertz_stiffness(e_star, r_star)
+        delta = breach.value * r_small
+        # the contact's own period now: k = dF/d(delta) = 1.5 N0 sqrt(delta)
+        period = 2 * math.pi * math.sqrt(m_star / (1.5 * n0 * math.sqrt(delta))) if delta > 0 else math.inf
+        approach = self._approach_speed(i, breach.other)
+        limit = self.overlap_limit
+        said = (f"closing at {approach:.3g} m/s when it began, where Hertz alone gives "
+                f"{100 * hertz_max_overlap(m_star, n0, approach) / r_small:.3g} %" if approach else "a lasting contact")
+        if period / dt < 20.0:  # the integrator does not follow the contact: the step is the cause
+            speed = max(approach or 0.0, max(breach.closing_speed, 0.0))
+            need = period / 60.0  # the resolution the automatic step gives a contact at its speed
+            how = (f"options={{'impact_speed': {speed:.3g}}}" if speed > lim["impact_speed"] else
+                   f"options={{'dt_fraction': {opt['dt_fraction'] * need / dt:.3g}}}")
+            return (f"a smaller step: this contact ({said}; the step was chosen for impacts up to "
+                    f"{lim['impact_speed']:.3g} m/s) oscillates in {period / dt:.3g} steps at dt = {dt:.4g} s, too few "
+                    f"to follow it. Use dt <= {need:.3g} s ({how})")
+        # Hertz itself gives this overlap: the contact is too soft for its load or impact
+        target = 0.5 * limit * r_small
+        stiffer = e_star * (delta / target) ** 1.5  # a load: delta ~ E*^(-2/3)
+        tips = [f"a stiffer material (the step follows this contact: {period / dt:.3g} steps a period; {said}, the "
+                f"rest is the load it carries): E* = {e_star:.3g} Pa here (ball {i}'s '{self.scene.materials[mi].name}' "
+                f"against {'ball ' + str(breach.other[1]) if breach.other[0] == 'ball' else 'the ' + breach.other[0][5:]}); "
+                f"E* above {stiffer:.3g} Pa halves the overlap to {50 * limit:.3g} %"]
+        # the load: the heaviest ball pressing on the small one of the contact
+        small = i if breach.other[0] != "ball" or self.r[i] <= self.r[breach.other[1]] else breach.other[1]
+        d = np.hypot(*(self.x - self.x[small]).T)
+        touching = np.flatnonzero((d < self.r + self.r[small]) & (np.arange(len(self.r)) != small))
+        if len(touching):
+            k = int(touching[np.argmax(self.m[touching])])
+            heavy = max(heavy, float(self.m[k] / self.m[small]))
+            r_big = max(r_big, float(self.r[k]))
+        if r_big / r_small >= 3.0 or heavy >= 10.0:
+            tips.append(f"a smaller radius ratio: ball {small} (r = {self.r[small]:.3g} m) carries a ball "
+                        f"{heavy:.3g} times its mass ({r_big / r_small:.3g} : 1 in radius)")
+        tips.append(f"or, if an overlap of {100 * breach.value:.3g} % of the radius is acceptable, a larger option "
+                    f"max_overlap (now {100 * limit:.3g} %); a smaller step would not help (Hertz gives this "
+                    "overlap at any step)")
+        return "; ".join(tips)
+
+    def _surface_curvature(self, sid: int) -> float:
+        """Signed curvature [1/m] of surface ``sid`` for R* (segments and vertices 0)."""
+        n_seg, n_conc = len(self.seg), len(self.conc)
+        if sid < n_seg:
+            return 0.0
+        if sid < n_seg + n_conc:
+            return -1.0 / float(self.conc[sid - n_seg, 2])
+        return 1.0 / float(self.conv[sid - n_seg - n_conc, 2])
+
+    def _approach_speed(self, i: int, other: tuple[str, int]) -> float | None:
+        """The closing speed [m/s] at first touch of the contact of ball ``i`` with ``other``, from
+        the contacts begun since the last frame (None if it began before)."""
+        rows = self.imp[:int(self.imp_n[0])]
+        kind = 0 if other[0] == "ball" else (1 if other[0] == "ball-wall" else 2)
+        j = other[1]
+        hit = (rows[:, 3] == kind) & (((rows[:, 1] == i) & (rows[:, 2] == j)) |
+                                      ((kind == 0) & (rows[:, 1] == j) & (rows[:, 2] == i)))
+        return float(rows[hit, 4][-1]) if hit.any() else None

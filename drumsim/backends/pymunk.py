@@ -45,7 +45,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import TimeStepError
+from ..errors import BackendError, TimeStepError
 from ..initial import InitialBalls, scene_geometry
 from ..result import Impacts
 from ..scene import Scene
@@ -55,6 +55,11 @@ from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range
 #: centre can cross a zero-thickness lifter or another ball within one step; half of that leaves
 #: room for the speed estimate being low by 2x.
 MAX_STEP_FRACTION = 0.5
+
+#: pymunk's contacts are rigid: it ignores stiffness (youngs_modulus). Where Hertz would let
+#: contacts overlap by more than this fraction of the radius at the expected impact speed, the
+#: stiffness matters (soft contacts last long and let the bed compress) and the backend says so.
+STIFFNESS_MATTERS = 0.1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -299,12 +304,49 @@ class PymunkBackend(Backend):
         self._imp_n = np.zeros(1, np.int64)
         self._ch = (float(off0[0]), float(off0[1]), float(m.angle(0.0)), 0.0, 0.0, 0.0)
 
+        self.ignored = self._ignored_stiffness(scene, balls)
+        if self.ignored:
+            import warnings
+
+            warnings.warn(self.ignored, stacklevel=3)
+
         self._time = 0.0
         self._steps = 0
         self._clock = 0  # steps since t = 0 (negative while settling)
         self._work = 0.0
         self._ang_impulse = 0.0
         self._pose_cache: tuple[int, np.ndarray] | None = None
+
+    def _ignored_stiffness(self, scene: Scene, balls: InitialBalls) -> str:
+        """A sentence if a scene property this backend ignores (the contact stiffness) would matter:
+        Hertz's overlap at the expected impact speed above STIFFNESS_MATTERS of the radius."""
+        from ..effects.contact import (effective_mass, effective_radius, hertz_contact_time, hertz_max_overlap,
+                                       hertz_stiffness)
+
+        if not self._contact_on or not balls.n:
+            return ""
+        mats, v = scene.materials, self.top_speed
+        worst = (0.0, "", 0.0, 0.0)
+        wall_mats = {int(m) for m in self.geometry.material}
+        for k in {int(balls.material[i]) for i in range(balls.n)}:
+            i = int(np.argmin(np.where(balls.material == k, balls.radii, np.inf)))
+            r, m = float(balls.radii[i]), float(balls.masses[i])
+            cases = [(mats[k].name, effective_mass(m, m), effective_radius(r, 1.0 / r), 2.0 * v, k)]
+            cases += [(mats[w].name, m, r, v, w) for w in wall_mats]
+            for other, m_star, r_star, speed, w in cases:
+                e_star = scene.pair(mats[k].name, mats[w].name).effective_modulus
+                if not math.isfinite(e_star):
+                    continue
+                ratio = hertz_max_overlap(m_star, hertz_stiffness(e_star, r_star), speed) / r
+                if ratio > worst[0]:
+                    worst = (ratio, f"'{mats[k].name}' balls against '{other}'", e_star,
+                             hertz_contact_time(m_star, r_star, e_star, speed))
+        if worst[0] <= STIFFNESS_MATTERS:
+            return ""
+        return (f"backend 'pymunk' ignores the contacts' stiffness (youngs_modulus: its contacts are rigid), "
+                f"but in this scene it matters: Hertz gives {worst[1]} overlaps of {worst[0]:.0%} of the radius "
+                f"(E* = {worst[2]:.3g} Pa) and contacts of {worst[3]:.3g} s at the expected {v:.3g} m/s; results "
+                "here do not change with the stiffness as they should: use backend='hertz'")
 
     # -- chamber shapes ----------------------------------------------------------------------
 
@@ -459,11 +501,29 @@ class PymunkBackend(Backend):
             "shape_elasticity": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.elasticity.items()},
             "shape_friction": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.friction.items()},
             "pair_handlers": self.pair_handlers,
+            "ignored": self.ignored or None,
         }
 
+    def health_advice(self, breach) -> str:
+        """What would help this backend past a health breach (:mod:`drumsim.health`)."""
+        opt = self.option_values
+        step = (f"a smaller step: option step_fraction {opt['step_fraction']:g} -> {0.5 * opt['step_fraction']:g} "
+                f"(dt {self._dt:.3g} s), or substeps = {2 * opt['substeps']}")
+        if breach.kind == "energy":
+            return (f"more solver iterations: option iterations {opt['iterations']} -> {4 * opt['iterations']} (the "
+                    f"impulse solver stops short of converging in stacks and makes energy), or {step}")
+        if breach.kind == "containment":
+            return f"{step}, or a thicker wall: wall_thickness {opt['wall_thickness']:g} -> {2 * opt['wall_thickness']:g}"
+        if breach.kind == "overlap":
+            return f"{step}, or more iterations ({opt['iterations']} -> {4 * opt['iterations']})"
+        return f"{step}; if the scene's masses or speeds are extreme, check them"
+
     def state(self) -> dict[str, np.ndarray]:
-        """Ball and chamber state and counters; pymunk's cached (warm-start) impulses are not kept,
-        so a resumed run agrees with an uninterrupted one only to solver tolerance."""
+        """Ball and chamber state and counters. pymunk's cached contacts (the solver's warm-start
+        impulses) are not in its public API and are not kept, so a resumed run takes its first
+        steps without warm start and agrees with an uninterrupted one to the solver's tolerance,
+        then diverges as any granular flow does (the closing note of issue 17 measures it; pymunk's
+        own Space.copy() also diverges from its original from the second step)."""
         f = self.frame()
         return {
             "positions": f.positions, "velocities": f.velocities, "angles": f.angles, "spins": f.spins,
@@ -473,6 +533,14 @@ class PymunkBackend(Backend):
         }
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
+        n = self.n
+        expect = {"positions": (n, 2), "velocities": (n, 2), "angles": (n,), "spins": (n,), "chamber": (3,),
+                  "torque": (n + 1,), "clock": (5,)}
+        for key, shape in expect.items():
+            if key not in state or np.shape(state[key]) != shape:
+                raise BackendError(f"backend 'pymunk': the state's {key} has shape "
+                                   f"{np.shape(state[key]) if key in state else 'none'}, this scene needs {shape} "
+                                   f"({n} balls): it is another scene's state")
         for k, body in enumerate(self.bodies):
             body.position = tuple(state["positions"][k])
             body.velocity = tuple(state["velocities"][k])
