@@ -15,7 +15,9 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .errors import BackendError, DrumsimError, RecorderError, SceneError, TimeStepError
+from .errors import (BackendError, BudgetError, DrumsimError, HealthError, RecorderError, ResultFileError, RunError,
+                     SceneError, TimeStepError)
+from .health import HealthLimits
 from .materials import PRESETS, Material, PairOverride
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
 from .result import ImpactHistogram, Impacts, PartTallies, Result, load_result
@@ -35,7 +37,8 @@ __all__ = [
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
     "Revolution", "bed_fill_fraction",
     "BACKENDS", "available_backends", "get_backend",
-    "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError",
+    "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError", "RunError", "BudgetError",
+    "ResultFileError", "HealthError", "HealthLimits",
     "export_gif", "export_side_by_side_gif", "render_frame", "compare", "sweep", "load_sweep",
 ]
 

@@ -534,6 +534,8 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a writer killed mid-write
+        stale.unlink(missing_ok=True)
     try:
         fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
         try:
@@ -709,6 +711,22 @@ def _summary_load(r: Result) -> list[tuple[str, str]]:
         return [("load", f"(metrics unavailable: {exc})")]
 
 
+def _summary_health(r: Result) -> list[tuple[str, str]]:
+    """The run-health monitor's worst figures (drumsim.health)."""
+    h = r.meta.get("health")
+    if not h:
+        return []
+    parts = [f"largest overlap {100 * h.get('max_overlap', math.nan):.3g} % of a radius",
+             f"energy made from nothing {100 * h.get('energy_error', math.nan):.3g} % of the scale"]
+    if h.get("escaped"):
+        parts.append(f"{h['escaped']} ball(s) outside the chamber")
+    if h.get("non_finite"):
+        parts.append("non-finite values")
+    if h.get("breach"):
+        parts.append(f"breach: {h['breach']}")
+    return [("health", ", ".join(parts))]
+
+
 def _summary_state(r: Result) -> list[tuple[str, str]]:
     if r.meta.get("interrupted"):
         return [("note", "interrupted: the result holds the frames simulated so far")]
@@ -717,5 +735,5 @@ def _summary_state(r: Result) -> list[tuple[str, str]]:
 
 #: The sections of :meth:`Result.summary`, in order: functions Result -> [(label, text)].
 SUMMARY_SECTIONS: list[Callable[[Result], list[tuple[str, str]]]] = [
-    _summary_run, _summary_energy, _summary_impacts, _summary_parts, _summary_load, _summary_state,
+    _summary_run, _summary_energy, _summary_impacts, _summary_parts, _summary_load, _summary_health, _summary_state,
 ]
