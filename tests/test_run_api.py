@@ -792,7 +792,7 @@ def test_summary_is_what_drumsim_run_prints(capsys):
     strip = lambda text: [line for line in text.splitlines() if not line.startswith("time")]  # noqa: E731
     assert strip(printed) == strip(summary)
     labels = [line.split()[0] for line in r.summary().splitlines() if line[:1] != " "]
-    assert labels == ["scene", "effects", "time", "energy", "impacts"]
+    assert labels == ["scene", "effects", "time", "energy", "impacts", "health"]  # health: issue 17
 
 
 def test_repr_is_short():
