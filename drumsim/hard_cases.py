@@ -161,7 +161,7 @@ HARD_CASES: tuple[HardCase, ...] = (
              "under them overlap the liner past a quarter radius; the guard must say what helps (a stiffer "
              "material, a smaller radius ratio), not a smaller step",
              lambda: _mix_1_10("rubber_liner", "steel"), 0.04, 0.01,
-             stops={"hertz": r"stiffer material.*smaller radius ratio.*a smaller step would not help",
+             stops={"hertz": r"smaller radius ratio.*stiffer material.*a smaller step would not help",
                     "pymunk": r"step_fraction.*substeps.*iterations"},
              remedies={"pymunk": {"substeps": 2}}),
     HardCase("heavy_part", "a heavy steel part (r = 10 mm) among light plastic media on a rubber liner: a load "

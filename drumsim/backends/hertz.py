@@ -621,7 +621,8 @@ class HertzBackend(Backend):
         tips = [f"a stiffer material (the step follows this contact: {period / dt:.3g} steps a period; {said}, the "
                 f"rest is the load it carries): E* = {e_star:.3g} Pa here (ball {i}'s '{self.scene.materials[mi].name}' "
                 f"against {'ball ' + str(breach.other[1]) if breach.other[0] == 'ball' else 'the ' + breach.other[0][5:]}); "
-                f"E* above {stiffer:.3g} Pa halves the overlap to {50 * limit:.3g} %"]
+                f"E* above {stiffer:.3g} Pa halves this contact's overlap to {50 * limit:.3g} % (contacts under more "
+                "load need more)"]
         # the load: the heaviest ball pressing on the small one of the contact
         small = i if breach.other[0] != "ball" or self.r[i] <= self.r[breach.other[1]] else breach.other[1]
         d = np.hypot(*(self.x - self.x[small]).T)
@@ -630,9 +631,9 @@ class HertzBackend(Backend):
             k = int(touching[np.argmax(self.m[touching])])
             heavy = max(heavy, float(self.m[k] / self.m[small]))
             r_big = max(r_big, float(self.r[k]))
-        if r_big / r_small >= 3.0 or heavy >= 10.0:
-            tips.append(f"a smaller radius ratio: ball {small} (r = {self.r[small]:.3g} m) carries a ball "
-                        f"{heavy:.3g} times its mass ({r_big / r_small:.3g} : 1 in radius)")
+        if r_big / r_small >= 3.0 or heavy >= 10.0:  # then the ratio is what helps most: said first
+            tips.insert(0, f"a smaller radius ratio: ball {small} (r = {self.r[small]:.3g} m) carries a ball "
+                           f"{heavy:.3g} times its mass ({r_big / r_small:.3g} : 1 in radius)")
         tips.append(f"or, if an overlap of {100 * breach.value:.3g} % of the radius is acceptable, a larger option "
                     f"max_overlap (now {100 * limit:.3g} %); a smaller step would not help (Hertz gives this "
                     "overlap at any step)")
