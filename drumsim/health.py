@@ -332,7 +332,7 @@ def describe(b: Breach, scene: "Scene", radii: np.ndarray, species: np.ndarray, 
             f"surface {b.other[1]} ({b.other[0][5:]})" if b.other else "a neighbour"
         what = (f"{who} and {other}: the overlap reached {_pct(b.value)} of the "
                 f"{'smaller ' if b.other and b.other[0] == 'ball' else ''}radius (allowed: {_pct(b.limit)}; "
-                f"closing at {b.closing_speed:.3g} m/s)")
+                f"{'separating' if b.closing_speed < 0 else 'closing'} at {abs(b.closing_speed):.3g} m/s)")
     else:
         what = (f"the energy budget broke: {b.value:.2%} of the energy scale made from nothing "
                 f"({b.detail}; allowed: {b.limit:.0%}); the most energetic ball is {who}")

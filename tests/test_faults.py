@@ -103,6 +103,27 @@ def test_another_runs_state_is_refused_not_crashed_on(tmp_path):
         drumsim.run(resume=a, progress=False)
 
 
+@pytest.mark.parametrize("key", ["nb_j", "wc_s"])
+def test_a_state_whose_lists_point_past_the_scene_is_refused_before_the_kernels_read_it(tmp_path, key):
+    # a hand-edited or corrupted state of the right shapes: its neighbour (wall) list names a ball
+    # (surface) this scene does not have, which the kernels would read out of bounds (the SIGSEGV of
+    # issue 17); the layout before issue 17 (state beside the frames, no fingerprint) reaches restore
+    a = tmp_path / "a.npz"
+    run(checkpoint=a, duration=0.02)
+    data = _arrays(a)
+    _write(a, {k: v for k, v in data.items() if not k.startswith("state")})
+    state = {k[6:]: v.copy() for k, v in data.items() if k.startswith("state.")}
+    used = state["nb_start"][-1] if key == "nb_j" else int(state["wc_n"].max())
+    assert used > 0  # the settled bed has contacts listed, so the edit lands in the used part
+    if key == "nb_j":
+        state["nb_j"][0] = 10_000
+    else:
+        state["wc_s"][int(np.argmax(state["wc_n"])), 0] = 10_000
+    _write(tmp_path / "a.state.npz", state)
+    with pytest.raises(BackendError, match="neighbour or wall lists do not fit"):
+        drumsim.run(resume=a, progress=False)
+
+
 def test_a_stale_state_is_refused(tmp_path):
     early, late = tmp_path / "early.npz", tmp_path / "late.npz"
     run(checkpoint=early, duration=0.01)
