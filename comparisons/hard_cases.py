@@ -30,16 +30,18 @@ def main() -> int:
     args = ap.parse_args()
     cases = [c for c in HARD_CASES if (not args.quick or not c.slow) and (not args.case or c.name in args.case)]
     results = []
-    for case in cases:
-        for backend in args.backend or ("hertz", "pymunk"):
-            res = run_hard_case(case, backend)
-            results.append(res)
-            print(f"{case.name:22s} {backend:7s} {res.outcome[:70]:70s} overlap {res.max_overlap:.3g} "
-                  f"energy {res.energy_error:.3g} {res.wall_time:.1f} s", file=sys.stderr, flush=True)
-            if res.message:
-                print(f"    {res.message[:400]}", file=sys.stderr, flush=True)
-    print(table(results))
-    print(f"\nload average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} CPUs")
+    try:
+        for case in cases:
+            for backend in args.backend or ("hertz", "pymunk"):
+                res = run_hard_case(case, backend)
+                results.append(res)
+                print(f"{case.name:22s} {backend:7s} {res.outcome[:70]:70s} overlap {res.max_overlap:.3g} "
+                      f"energy {res.energy_error:.3g} {res.wall_time:.1f} s", file=sys.stderr, flush=True)
+                if res.message:
+                    print(f"    {res.message[:400]}", file=sys.stderr, flush=True)
+    finally:  # a case that fails to build or is interrupted keeps the table of those before it
+        print(table(results))
+        print(f"\nload average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} CPUs")
     return 0 if all(r.ok for r in results) else 1
 
 

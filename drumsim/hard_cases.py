@@ -216,9 +216,9 @@ HARD_CASES: tuple[HardCase, ...] = (
              lambda: drum("froude_16_long", count=60, material="plastic_media", wall="rubber_liner",
                           motion=_froude(16.0, 0.04), lifters=(Lifter(0.004, count=8),)), 1.0, 0.01, slow=True),
     HardCase("balls_20000", "20 000 balls: the neighbour lists, the buffers and the health monitor at scale",
-             lambda: drum("balls_20000", radius=0.25, ball=RadiusDistribution.uniform(0.0018, 0.0022), count=20000,
-                          material="plastic_media", wall="rubber_liner", motion=_froude(0.01, 0.25),
-                          lifters=(Lifter(0.004, count=16),), settle=0.1), 0.05, 0.01, slow=True),
+             lambda: drum("balls_20000", radius=0.45, ball=RadiusDistribution.uniform(0.0018, 0.0022), count=20000,
+                          material="plastic_media", wall="rubber_liner", motion=_froude(0.01, 0.45),
+                          lifters=(Lifter(0.004, count=16),), settle=0.01), 0.01, 0.005, slow=True),
 )
 
 CASES = {c.name: c for c in HARD_CASES}
