@@ -9,7 +9,8 @@ every backend. It checks, in this order:
   frame at the frame's pose. A centre outside has left the chamber;
 * **largest overlap / radius**: ball-ball (over the smaller radius) and ball-surface, at the frame,
   and the running largest a backend tracks between frames (``max_overlap_ratio``: hertz);
-* **energy budget**: kinetic + potential + elastic + dissipated = chamber work, where dissipated is
+* **energy budget**: kinetic + potential + elastic + dissipated = chamber work (+ the effect work of
+  drag, electrostatic and magnetic forces), where dissipated is
   what the budget leaves. Dissipation cannot run backwards, so the dissipated energy may not fall
   below its largest value so far by more than ``energy`` of the run's energy scale
   (M g_eff L + the largest kinetic energy so far; L the chamber's diameter). Energy made from
@@ -199,7 +200,8 @@ class HealthMonitor:
             total = previous.total_energy
             work = previous.chamber_work
             self.e0 = float(total[0])
-            d = np.where(np.isfinite(work), work, 0.0) - (total - total[0])
+            fields = previous.effect_work if previous.effect_work is not None else np.full(len(total), math.nan)
+            d = np.where(np.isfinite(work), work, 0.0) + np.where(np.isfinite(fields), fields, 0.0) - (total - total[0])
             self.d_max = float(np.nanmax(d)) if np.isfinite(d).any() else -math.inf
             ke = previous.kinetic_energy_translational + previous.kinetic_energy_rotational
             self.ke_max = float(np.nanmax(ke)) if np.isfinite(ke).any() else 0.0
@@ -280,7 +282,9 @@ class HealthMonitor:
         if self.e0 is None:
             self.e0 = total
         self.ke_max = max(self.ke_max, float(ke_t + ke_r))
-        d = float(f.chamber_work) - (total - self.e0)
+        # the fluid's and the fields' work (drag, electrostatic, magnetic) is work done on the balls too
+        fields = float(f.effect_work) if np.isfinite(f.effect_work) else 0.0
+        d = float(f.chamber_work) + fields - (total - self.e0)
         self.d_max = max(self.d_max, d)
         scale = self.base_scale + self.ke_max
         error = (self.d_max - d) / scale

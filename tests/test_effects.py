@@ -3,6 +3,8 @@ strength, their cost reported, their bundled scenes running and drawn."""
 from __future__ import annotations
 
 import dataclasses
+import math
+import types
 
 import numpy as np
 import pytest
@@ -101,3 +103,37 @@ def test_effect_work_survives_a_checkpoint(tmp_path):
     assert part.n_frames == 2
     np.testing.assert_array_equal(resumed.effect_work, whole.effect_work)
     assert resumed.meta["electrostatic"]["final_charges"] == whole.meta["electrostatic"]["final_charges"]
+
+
+def test_the_health_monitor_counts_the_effects_work():
+    """A field that speeds the balls up does work: the energy budget takes it in, so that a turning
+    magnetic field (magnetic_finishing) is not taken for energy made from nothing."""
+    from drumsim.backends.base import Frame
+    from drumsim.errors import HealthError
+    from drumsim.health import HealthMonitor, energy_scale
+    from drumsim.initial import initial_balls
+
+    scene = drumsim.load_scene("magnetic_finishing")
+    balls = initial_balls(scene, 0)
+    n = len(balls.radii)
+    m = scene.motion
+
+    def frame(t, speed, effect_work):
+        v = np.zeros((n, 2))
+        v[:, 0] = speed
+        return Frame(t, balls.positions, v, np.zeros(n), np.zeros(n), float(m.angle(t)),
+                     np.asarray(m.offset(t), float), 0.0, np.zeros(2), elastic_energy=0.0, chamber_work=0.0,
+                     effect_work=effect_work)
+
+    scale = energy_scale(scene, balls.masses)
+    speed = np.sqrt(2 * 0.2 * scale / balls.masses.sum())  # kinetic energy: a fifth of the scale
+    gained = 0.5 * balls.masses.sum() * speed ** 2
+    backend = types.SimpleNamespace(dt=1e-6)  # the monitor reads the step for its advice only
+    ok = HealthMonitor(scene, balls, backend)
+    ok.check(frame(0.0, 0.0, 0.0))
+    ok.check(frame(0.1, speed, gained))
+    assert ok.worst["energy_error"] < 1e-12  # the budget balances to round-off
+    blind = HealthMonitor(scene, balls, backend)
+    blind.check(frame(0.0, 0.0, math.nan))
+    with pytest.raises(HealthError, match="made from nothing"):  # without it: 20 % of the scale from nothing
+        blind.check(frame(0.1, speed, math.nan))
