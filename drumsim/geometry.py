@@ -207,6 +207,78 @@ def chamber_geometry(chamber: Chamber, material_index: dict[str, int]) -> Chambe
     )
 
 
+# --- rigid parts: rounded convex polygons in the part's own frame (drumsim.parts builds them) ------
+
+
+def rounded_polygon_distance(px: float, py: float, verts: np.ndarray, rho: float):
+    """Where the point (px, py) [m] (part frame) is against a part's outline: the rounded convex
+    polygon made of the inner polygon ``verts`` (n, 2) [m] (counter-clockwise; n = 1 for a round
+    part) grown by the edge radius ``rho`` [m] (the Minkowski sum with a disc; rho 0: sharp).
+
+    Returns (d, nx, ny, curvature, feature, frac): the signed distance [m] (negative inside), the
+    outward unit normal at the nearest outline point, its curvature [1/m] for Hertz (a face 0, a
+    rounded corner 1/rho, a sharp corner 0 as every vertex, see the module docstring), and which
+    feature it is on: face k (0 <= k < n, from verts[k] to verts[k+1]) at fraction ``frac`` of its
+    length, or corner n + k (at verts[k]) at fraction ``frac`` of the turn of its normal, from face
+    k-1's normal to face k's. A round part is corner 1, ``frac`` its polar angle / 2 pi."""
+    n = verts.shape[0]
+    if n == 1:
+        dx, dy = px - verts[0, 0], py - verts[0, 1]
+        r = math.sqrt(dx * dx + dy * dy)
+        nx, ny = (dx / r, dy / r) if r > 0.0 else (0.0, 1.0)
+        frac = math.atan2(ny, nx) / (2.0 * math.pi)
+        if frac < 0.0:
+            frac += 1.0
+        return r - rho, nx, ny, 1.0 / rho, 1, frac
+    best, kb, sb = math.inf, 0, 0.0
+    inside = True
+    for k in range(n):
+        ax, ay = verts[k, 0], verts[k, 1]
+        k1 = k + 1 if k + 1 < n else 0
+        ex, ey = verts[k1, 0] - ax, verts[k1, 1] - ay
+        s = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+        s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+        dx, dy = px - (ax + s * ex), py - (ay + s * ey)
+        d2 = dx * dx + dy * dy
+        if d2 < best:
+            best, kb, sb = d2, k, s
+        if ex * (py - ay) - ey * (px - ax) < 0.0:
+            inside = False
+    k1 = kb + 1 if kb + 1 < n else 0
+    ex, ey = verts[k1, 0] - verts[kb, 0], verts[k1, 1] - verts[kb, 1]
+    length = math.sqrt(ex * ex + ey * ey)
+    fx, fy = ey / length, -ex / length  # outward normal of face kb
+    dist = math.sqrt(best)
+    if inside or dist == 0.0:
+        return -dist - rho, fx, fy, 0.0, kb, sb
+    nx, ny = (px - verts[kb, 0] - sb * ex) / dist, (py - verts[kb, 1] - sb * ey) / dist
+    if 0.0 < sb < 1.0:
+        return dist - rho, nx, ny, 0.0, kb, sb
+    c = kb if sb == 0.0 else k1  # the corner
+    cp = c - 1 if c > 0 else n - 1
+    c1 = c + 1 if c + 1 < n else 0
+    # normals of the faces before (cp) and after (c) the corner
+    ax, ay = verts[c, 0] - verts[cp, 0], verts[c, 1] - verts[cp, 1]
+    la = math.sqrt(ax * ax + ay * ay)
+    bx, by = verts[c1, 0] - verts[c, 0], verts[c1, 1] - verts[c, 1]
+    lb = math.sqrt(bx * bx + by * by)
+    pax, pay, pbx, pby = ay / la, -ax / la, by / lb, -bx / lb
+    turn = math.atan2(pax * pby - pay * pbx, pax * pbx + pay * pby)
+    got = math.atan2(pax * ny - pay * nx, pax * nx + pay * ny)
+    frac = min(max(got / turn, 0.0), 1.0) if turn > 0.0 else 0.0
+    return dist - rho, nx, ny, (1.0 / rho if rho > 0.0 else 0.0), n + c, frac
+
+
+def perimeter_cell(feature: int, frac: float, cell0: np.ndarray, ncell: np.ndarray, s0: np.ndarray,
+                   length: np.ndarray):
+    """(cell index, arc length s [m] from the start of face 0) of the outline point on ``feature``
+    at ``frac`` (:func:`rounded_polygon_distance`), from one part's feature tables (2n,): first
+    cell, cells, start s [m] and length [m] of each feature (:meth:`drumsim.parts.PartOutline.cells`)."""
+    m = ncell[feature]
+    q = int(frac * m)
+    return cell0[feature] + (q if q < m else m - 1), s0[feature] + frac * length[feature]
+
+
 # --- kinematics of one point, scalar (the kernels compile these; backends/compiled.py) ----------
 
 

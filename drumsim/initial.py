@@ -95,6 +95,27 @@ def initial_balls(scene: Scene, seed: int = 0) -> InitialBalls:
     )
 
 
+def part_clearance(scene: Scene, points: np.ndarray, reach: float = math.inf) -> np.ndarray:
+    """(N,) [m] smallest signed distance from the lab points (N, 2) to the outline of any rigid part
+    at its start, so that placement never puts a ball inside a part; inf without parts, and for a
+    point farther than ``reach`` [m] from every part's bounding circle."""
+    from .geometry import rounded_polygon_distance
+    from .parts import scene_parts_arrays
+
+    points = np.atleast_2d(np.asarray(points, float))
+    out = np.full(len(points), math.inf)
+    if not scene.parts:
+        return out
+    sp = scene_parts_arrays(scene)
+    for p in range(sp.n):
+        local = to_body_frame(points, float(sp.angle[p]), sp.position[p])
+        verts = sp.inner[sp.start[p]:sp.start[p + 1]]
+        near = np.hypot(local[:, 0], local[:, 1]) < sp.bound[p] + reach
+        for k in np.flatnonzero(near):
+            out[k] = min(out[k], rounded_polygon_distance(local[k, 0], local[k, 1], verts, float(sp.rho[p]))[0])
+    return out
+
+
 def _check_explicit_balls(scene: Scene, positions: np.ndarray, radii: np.ndarray) -> None:
     """Refuse hand-placed balls that start inside a surface, outside the chamber or inside each other
     (touching, overlap 0, is allowed)."""
@@ -109,6 +130,11 @@ def _check_explicit_balls(scene: Scene, positions: np.ndarray, radii: np.ndarray
         overlap = r - geom.clearance(*p)
         if overlap > 1e-9 * r:
             raise SceneError(f"{where}: overlaps a surface by {overlap:.3g} m (allowed: 0, touching)")
+    into_part = radii - part_clearance(scene, positions)
+    if (into_part > 1e-9 * radii).any():
+        k = int(np.argmax(into_part))
+        raise SceneError(f"initial.balls[{k}] at ({positions[k, 0]:.6g}, {positions[k, 1]:.6g}) m: overlaps a part by "
+                         f"{into_part[k]:.3g} m (allowed: 0, touching)")
     d = np.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=2)
     overlap = radii[:, None] + radii[None, :] - d - 1e-9 * radii[:, None]
     np.fill_diagonal(overlap, -1.0)
@@ -137,6 +163,7 @@ def _lattice_positions(scene: Scene, geom: ChamberGeometry, radii: np.ndarray,
         sites = sites[geom.inside(sites)]
         sites = sites[np.array([geom.clearance(px, py) >= 1.05 * r_max for px, py in sites], dtype=bool)]
         lab = to_lab_frame(sites, angle0, offset0)
+        lab = lab[part_clearance(scene, lab, 2.0 * r_max) >= 1.05 * r_max]
         if placed.any():
             d = np.linalg.norm(lab[:, None, :] - positions[placed][None, :, :], axis=2)
             lab = lab[np.all(d >= 1.05 * (r_max + radii[placed])[None, :], axis=1)]

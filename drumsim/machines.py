@@ -143,8 +143,9 @@ class Machine:
 
     def scene(self, name: str | None = None, *, description: str = "", duration: float = 1.0,
               frame_dt: float = 0.01, effects: tuple[str, ...] | None = None,
-              initial: InitialState | None = None) -> Scene:
-        """The scene of this machine (effects default: gravity, contact, friction, rolling)."""
+              initial: InitialState | None = None, parts: tuple = ()) -> Scene:
+        """The scene of this machine (effects default: gravity, contact, friction, rolling), with the
+        rigid ``parts`` (:class:`drumsim.scene.Part`) in it."""
         chamber = self._chamber_shape()
         species = self._species(chamber)
         mat = MEDIA[self.media].material
@@ -154,7 +155,7 @@ class Machine:
             ("gravity", "contact", "friction", "rolling"),
             materials=() if mat.name in PRESETS else (mat,), gravity=self._gravity(),
             initial=initial if initial is not None else InitialState(), duration=duration, frame_dt=frame_dt,
-            machine=self)
+            parts=tuple(parts), machine=self)
         return dataclasses.replace(scene, motion=self._motion(scene))
 
     def to_dict(self) -> dict[str, Any]:

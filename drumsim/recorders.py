@@ -28,10 +28,13 @@ in the bundled rolling, cascading and cataracting drums (pymunk, 1 s), i.e. at m
 per frame at frame_dt = 0.02 s; raise ``min_speed`` where that matters.
 
 Default (:func:`default_recorders`): every field at the scene's frame interval, impact rows above
-sqrt(2 g r) with the rest binned, and a tally per part if the scene has parts.
+sqrt(2 g r) with the rest binned, a tally per part if the scene has parts, and with rigid parts
+(``Scene.parts``) a :class:`PartRecorder` (motion, impulse and sliding work along each perimeter,
+every part contact above a low speed).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from abc import ABC, abstractmethod
@@ -44,8 +47,8 @@ from numpy.lib import format as npy
 
 from .errors import BackendError, RecorderError
 from .geometry import PART
-from .result import (BALL_FIELDS, ImpactHistogram, Impacts, PartTallies, Result, ball_energies,
-                     reference_impact_speed)
+from .result import (BALL_FIELDS, ImpactHistogram, Impacts, PartContacts, PartRecord, PartTallies, Result,
+                     ball_energies, reference_impact_speed)
 
 if TYPE_CHECKING:
     from .backends.base import Backend, Frame
@@ -267,18 +270,20 @@ class ImpactRecorder(Recorder):
 
 
 def scene_parts(scene: "Scene") -> tuple[tuple[str, ...], np.ndarray]:
-    """The scene's parts and the part each surface belongs to: (names (P,), (S,) int, -1 for a
-    surface of no part). Today a part is an obstacle of the chamber (surface class PART); rigid
-    parts made of several surfaces map here too, so that tallies are kept by part."""
+    """The scene's parts and the part each surface id belongs to: (names (P,), (S + R,) int, -1 for a
+    surface of no part). The parts are the chamber's obstacles (round surfaces of class PART), then
+    the rigid parts of ``scene.parts``, whose ball contacts carry the surface id S + their index."""
     from .initial import scene_geometry
 
     geom = scene_geometry(scene)
-    names = [o.name for o in scene.chamber.obstacles]
+    names = [o.name for o in scene.chamber.obstacles] + [p.name for p in scene.parts]
     names = tuple(n if names.count(n) == 1 else f"{n}#{k}" for k, n in enumerate(names))
-    owner = np.full(geom.n_surfaces, -1, np.int64)
+    n_obstacles = len(scene.chamber.obstacles)
+    owner = np.full(geom.n_surfaces + len(scene.parts), -1, np.int64)
     first = len(geom.segments) + len(geom.concave)  # obstacles are the convex surfaces, in order
-    owner[first:first + len(names)] = np.arange(len(names))
-    owner[geom.surface_class != PART] = -1
+    owner[first:first + n_obstacles] = np.arange(n_obstacles)
+    owner[:geom.n_surfaces][geom.surface_class != PART] = -1
+    owner[geom.n_surfaces:] = n_obstacles + np.arange(len(scene.parts))
     return names, owner
 
 
@@ -329,7 +334,79 @@ class PartTally(Recorder):
         return {"type": "PartTally", "min_speed": getattr(self, "speed", self.min_speed)}
 
 
-RECORDERS: dict[str, type[Recorder]] = {c.__name__: c for c in (FrameRecorder, ImpactRecorder, PartTally)}
+class PartRecorder(Recorder):
+    """Rigid parts (``Scene.parts``): their motion at every frame, the normal impulse and sliding work
+    sum F_n |v_t| dt per perimeter cell, contact class and frame interval (:class:`PartRecord`), and a
+    row for every part contact begun at least ``min_speed`` fast (:class:`PartContacts`; default a
+    tenth of sqrt(2 g r), so that the high-energy tail is resolved from every event that can be in it).
+
+    Memory: 48 B per part per frame (motion) + 48 B per perimeter cell per frame (two sums of three
+    classes; a rectangle with rounded corners has 120 cells) + 88 B per kept row."""
+
+    needs: ClassVar[frozenset[str]] = frozenset({"parts"})
+    DEFAULT_FRACTION = 0.1
+
+    def __init__(self, min_speed: float | None = None) -> None:
+        if min_speed is not None and not (isinstance(min_speed, (int, float)) and min_speed >= 0):
+            raise RecorderError(f"PartRecorder: min_speed {min_speed!r} m/s must be >= 0 (or None: 0.1 sqrt(2 g r))")
+        self.min_speed = None if min_speed is None else float(min_speed)
+
+    def start(self, ctx: RunContext) -> None:
+        from .parts import scene_parts_arrays
+
+        sp = scene_parts_arrays(ctx.scene)
+        if self.min_speed is not None:
+            self.speed = self.min_speed
+        elif ctx.balls.n:
+            self.speed = self.DEFAULT_FRACTION * reference_impact_speed(ctx.balls.radii, ctx.gravity)
+        else:
+            self.speed = 0.0
+        f, p, c = ctx.n_frames, sp.n, sp.n_cells
+        cells = [(cl.kind, cl.s0, cl.length) for cl in sp.cells]
+        self.record_ = PartRecord(
+            sp.names, sp.free.copy(), sp.mass.copy(), sp.inertia.copy(), np.full((f, p, 2), np.nan),
+            np.full((f, p), np.nan), np.full((f, p, 2), np.nan), np.full((f, p), np.nan), np.zeros((f, 3, c)),
+            np.zeros((f, 3, c)), sp.cell_part.copy(), np.concatenate([k for k, _, _ in cells]).astype(np.int64),
+            np.concatenate([s for _, s, _ in cells]), np.concatenate([ln for _, _, ln in cells]),
+            np.asarray(ctx.gravity, float).copy())
+        self._rows: list[tuple[int, PartContacts]] = []
+        prev = ctx.previous
+        if prev is not None:
+            if prev.part_record is None or prev.part_record.names != sp.names:
+                raise RecorderError("PartRecorder: the checkpoint has no record of these parts to continue")
+            k0 = prev.n_frames
+            for name in ("positions", "angles", "velocities", "spins", "impulse", "sliding_work"):
+                getattr(self.record_, name)[:k0] = getattr(prev.part_record, name)
+            self._rows.append((-1, prev.part_contacts))
+
+    def record(self, k: int, frame: "Frame", impacts: Impacts | None) -> None:
+        pf, rec = frame.parts, self.record_
+        rec.positions[k], rec.angles[k], rec.velocities[k], rec.spins[k] = (pf.positions, pf.angles, pf.velocities,
+                                                                             pf.spins)
+        if pf.cells is not None:
+            rec.impulse[k], rec.sliding_work[k] = pf.cells[:, :, 0], pf.cells[:, :, 1]
+        if pf.contacts is not None:
+            self._rows.append((k, pf.contacts.select(pf.contacts.normal_speed >= self.speed)))
+
+    def fields(self, n: int) -> dict[str, Any]:
+        r = self.record_
+        rows = PartContacts.concatenate([x for k, x in self._rows if k < n])
+        rows.min_speed = self.speed
+        cut = {name: getattr(r, name)[:n] for name in ("positions", "angles", "velocities", "spins", "impulse",
+                                                        "sliding_work")}
+        return {"part_record": dataclasses.replace(r, **cut), "part_contacts": rows}
+
+    def bytes_per_frame(self, n_balls: int) -> int:
+        if not hasattr(self, "record_"):
+            return 0
+        return 48 * len(self.record_.names) + 48 * len(self.record_.cell_part)
+
+    def config(self) -> dict[str, Any]:
+        return {"type": "PartRecorder", "min_speed": getattr(self, "speed", self.min_speed)}
+
+
+RECORDERS: dict[str, type[Recorder]] = {c.__name__: c for c in (FrameRecorder, ImpactRecorder, PartTally,
+                                                                 PartRecorder)}
 
 
 def default_recorders(scene: "Scene", backend: type["Backend"]) -> list[Recorder]:
@@ -338,8 +415,10 @@ def default_recorders(scene: "Scene", backend: type["Backend"]) -> list[Recorder
     out: list[Recorder] = [FrameRecorder()]
     if "impacts" in backend.provides:
         out.append(ImpactRecorder())
-        if scene.chamber.obstacles:
+        if scene.chamber.obstacles or scene.parts:
             out.append(PartTally())
+    if scene.parts and "parts" in backend.provides:
+        out.append(PartRecorder())
     return out
 
 

@@ -135,7 +135,9 @@ class ContactForces:
 def reference_impact_speed(radii: np.ndarray, gravity) -> float:
     """sqrt(2 g r) [m/s], r the mean radius (N,) [m], g = |gravity| (2,) [m/s^2]: the speed of a ball
     dropped through its own radius. Contacts that begin slower are the chatter of resting and
-    sliding neighbours, not collisions; a run keeps impact rows above it by default."""
+    sliding neighbours, not collisions; a run keeps impact rows above it by default (inf without balls)."""
+    if not len(radii):
+        return math.inf
     return math.sqrt(2 * float(np.linalg.norm(gravity)) * float(np.mean(radii)))
 
 
@@ -231,6 +233,110 @@ class PartTallies:
         return out
 
 
+#: Classes of part contacts (:class:`PartContacts`, ``PartRecord`` cells).
+PART_CLASSES = {0: "media-part", 1: "part-part", 2: "part-wall"}
+_PART_ROWS = ("time", "part", "other", "kind", "cell", "s", "normal_speed", "tangential_speed", "effective_mass",
+              "position")
+
+
+@dataclass(repr=False)
+class PartContacts:
+    """Contacts with rigid parts as they begin, one row per part touched, M rows (a part-part contact
+    is a row for each part: count those with ``part < other`` for the contacts themselves); every
+    contact begun at least ``min_speed`` fast (a low threshold: the tail that finishes is resolved)."""
+
+    time: np.ndarray  # (M,) [s]
+    part: np.ndarray  # (M,) int, index into Scene.parts
+    other: np.ndarray  # (M,) int: ball (media-part), part (part-part) or surface id (part-wall)
+    kind: np.ndarray  # (M,) int, PART_CLASSES
+    cell: np.ndarray  # (M,) int, perimeter cell of ``part`` (PartRecord.cell_*)
+    s: np.ndarray  # (M,) [m], arc length along the part's perimeter from the start of face 0
+    normal_speed: np.ndarray  # (M,) [m/s], closing speed along the normal at first touch
+    tangential_speed: np.ndarray  # (M,) [m/s], |slip speed| at first touch
+    effective_mass: np.ndarray  # (M,) [kg], m1 m2 / (m1 + m2), a fixed part or wall infinite
+    position: np.ndarray  # (M, 2) [m], lab-frame contact point
+    min_speed: float = 0.0  # [m/s]
+
+    @classmethod
+    def empty(cls, min_speed: float = 0.0) -> "PartContacts":
+        z, zi = np.zeros(0), np.zeros(0, np.int64)
+        return cls(z, zi, zi.copy(), zi.copy(), zi.copy(), z.copy(), z.copy(), z.copy(), z.copy(), np.zeros((0, 2)),
+                   min_speed)
+
+    @classmethod
+    def from_rows(cls, rows: np.ndarray) -> "PartContacts":
+        """From (M, 11) rows of drumsim.backends.part_kernels.ROW_COLUMNS (both backends write them)."""
+        i = rows[:, 1:5].astype(np.int64)
+        return cls(rows[:, 0].copy(), i[:, 0], i[:, 1], i[:, 2], i[:, 3], rows[:, 5].copy(), rows[:, 6].copy(),
+                   rows[:, 7].copy(), rows[:, 8].copy(), rows[:, 9:11].copy())
+
+    @classmethod
+    def concatenate(cls, parts: list["PartContacts"]) -> "PartContacts":
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in _PART_ROWS),
+                   min_speed=max(p.min_speed for p in parts))
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def __repr__(self) -> str:
+        return f"<PartContacts: {len(self)} rows (>= {self.min_speed:.4g} m/s)>"
+
+    def select(self, keep: np.ndarray) -> "PartContacts":
+        return PartContacts(*(getattr(self, name)[keep] for name in _PART_ROWS), min_speed=self.min_speed)
+
+    def of_kind(self, name: str) -> "PartContacts":
+        """Rows of one class ('media-part', 'part-part', 'part-wall')."""
+        return self.select(self.kind == {v: k for k, v in PART_CLASSES.items()}[name])
+
+    @property
+    def energies(self) -> np.ndarray:
+        """(M,) [J] normal impact energy 1/2 m* v_n^2."""
+        return 0.5 * self.effective_mass * self.normal_speed ** 2
+
+    @property
+    def total_energies(self) -> np.ndarray:
+        """(M,) [J] 1/2 m* (v_n^2 + v_t^2): the normal energy and that of the slip at first touch."""
+        return 0.5 * self.effective_mass * (self.normal_speed ** 2 + self.tangential_speed ** 2)
+
+
+@dataclass(repr=False)
+class PartRecord:
+    """What a run kept of its rigid parts (P parts, F frames, C perimeter cells of all parts): their
+    motion, and per frame interval (t_{k-1}, t_k] the normal impulse and sliding work sum F_n |v_t| dt
+    the contacts of each class (PART_CLASSES) gave each cell of their perimeters."""
+
+    names: tuple[str, ...]  # (P,)
+    free: np.ndarray  # (P,) bool
+    masses: np.ndarray  # (P,) [kg]
+    inertias: np.ndarray  # (P,) [kg m^2]
+    positions: np.ndarray  # (F, P, 2) [m], centroids, lab frame
+    angles: np.ndarray  # (F, P) [rad]
+    velocities: np.ndarray  # (F, P, 2) [m/s]
+    spins: np.ndarray  # (F, P) [rad/s]
+    impulse: np.ndarray  # (F, 3, C) [N s]
+    sliding_work: np.ndarray  # (F, 3, C) [J]
+    cell_part: np.ndarray  # (C,) int
+    cell_kind: np.ndarray  # (C,) int: 0 face, 1 edge (drumsim.parts.FACE, EDGE)
+    cell_s0: np.ndarray  # (C,) [m], start along its part's perimeter
+    cell_length: np.ndarray  # (C,) [m], 0 for a sharp corner
+    gravity: np.ndarray  # (2,) [m/s^2] acting on the parts (zero without the 'gravity' effect)
+
+    def __repr__(self) -> str:
+        return f"<PartRecord: {', '.join(self.names)}; {len(self.positions)} frames, {len(self.cell_part)} cells>"
+
+    def energies(self) -> np.ndarray:
+        """(F,) [J] kinetic (translational + rotational) + gravitational potential energy of the free
+        parts (a fixed part is the chamber's), potential 0 at the chamber centre's height."""
+        m = np.where(self.free, self.masses, 0.0)
+        i = np.where(self.free, self.inertias, 0.0)
+        g = np.asarray(self.gravity, float)
+        return (0.5 * np.einsum("p,fpk,fpk->f", m, self.velocities, self.velocities)
+                + 0.5 * np.einsum("p,fp,fp->f", i, self.spins, self.spins)
+                - np.einsum("p,fpk,k->f", m, self.positions, g))
+
+
 def ball_energies(masses: np.ndarray, inertias: np.ndarray, gravity: np.ndarray | None,
                   positions: np.ndarray | None, velocities: np.ndarray | None, spins: np.ndarray | None
                   ) -> tuple[Any, Any, Any]:
@@ -289,6 +395,8 @@ class Result:
     parts: PartTallies | None = None  # per-part tallies (None: not recorded, or no parts)
     meta: dict[str, Any] = field(default_factory=dict)
     contact_forces: ContactForces | None = None  # with the hertz option record_contact_forces
+    part_record: PartRecord | None = None  # rigid parts: motion, impulse and sliding work per cell
+    part_contacts: PartContacts | None = None  # rigid parts: every contact begun above a low speed
 
     @classmethod
     def from_trajectory(
@@ -298,7 +406,7 @@ class Result:
         chamber_work=None, chamber_angular_impulse=None, chamber_torque=None,
         kinetic_energy_translational=None, kinetic_energy_rotational=None, potential_energy=None,
         dissipated_energy=None, impacts=None, impact_histogram=None, parts=None, meta=None,
-        contact_forces=None,
+        contact_forces=None, part_record=None, part_contacts=None,
     ) -> "Result":
         """A Result from arrays: a run's records, a test's construction, another code's dump.
 
@@ -312,7 +420,8 @@ class Result:
         * the chamber's pose and velocities: from ``scene.motion`` at ``times``, else NaN;
         * energies (F,) [J]: kinetic and potential from the frames (:func:`ball_energies`; gravity
           ``gravity`` (2,) [m/s^2], else the scene's if it has the 'gravity' effect, else none);
-          elastic NaN; chamber work NaN; dissipated = work - change of :func:`mechanical_energy`;
+          elastic NaN; chamber work NaN; dissipated = work - change of :func:`mechanical_energy`
+          (with the free parts' energy of ``part_record``);
         * chamber torque (F,) [N m]: the mean over each frame interval of the cumulative
           ``chamber_angular_impulse`` (F,) [N m s] (0 at frame 0), else NaN;
         * impacts: none recorded (``Impacts.empty(min_speed=inf)``); the impact histogram is
@@ -369,6 +478,8 @@ class Result:
         elastic, work = series(elastic_energy), series(chamber_work)
         if dissipated_energy is None:
             total = mechanical_energy(ke_t, ke_r, pe, elastic)
+            if part_record is not None:
+                total = total + part_record.energies()
             dissipated_energy = work - (total - (total[0] if f else 0.0))
         if chamber_torque is None:
             chamber_torque = np.full(f, math.nan)
@@ -386,7 +497,8 @@ class Result:
                    kinetic_energy_rotational=ke_r, potential_energy=pe, elastic_energy=elastic,
                    chamber_work=work, dissipated_energy=series(dissipated_energy),
                    chamber_torque=series(chamber_torque), impacts=impacts, impact_histogram=impact_histogram,
-                   parts=parts, meta=meta, contact_forces=contact_forces)
+                   parts=parts, meta=meta, contact_forces=contact_forces, part_record=part_record,
+                   part_contacts=part_contacts)
 
     @property
     def n_frames(self) -> int:
@@ -398,9 +510,13 @@ class Result:
 
     @property
     def total_energy(self) -> np.ndarray:
-        """(F,) [J] kinetic + potential + elastic (where provided, see :func:`mechanical_energy`)."""
-        return mechanical_energy(self.kinetic_energy_translational, self.kinetic_energy_rotational,
-                                 self.potential_energy, self.elastic_energy)
+        """(F,) [J] kinetic + potential + elastic (where provided, see :func:`mechanical_energy`), and
+        the free parts' kinetic and potential energy (:meth:`PartRecord.energies`) where recorded."""
+        total = mechanical_energy(self.kinetic_energy_translational, self.kinetic_energy_rotational,
+                                  self.potential_energy, self.elastic_energy)
+        if self.part_record is not None:
+            total = total + self.part_record.energies()
+        return total
 
     @property
     def scene(self):
@@ -446,7 +562,7 @@ class Result:
         arrays: dict[str, np.ndarray] = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("impacts", "impact_histogram", "parts", "contact_forces", "meta") or value is None:
+            if f.name in _RECORDS + ("meta",) or value is None:
                 continue
             if f.name in streamed:
                 if isinstance(value, np.memmap):
@@ -457,7 +573,7 @@ class Result:
         if streamed:
             meta["streamed"] = streamed
         arrays.update(_record_arrays("impacts", self.impacts))
-        for name in ("impact_histogram", "parts", "contact_forces"):
+        for name in _RECORDS[1:]:
             if getattr(self, name) is not None:
                 arrays.update(_record_arrays(name, getattr(self, name)))
         arrays["meta_json"] = np.array(json.dumps(meta, default=_json_default))
@@ -521,8 +637,10 @@ def load_result(path: str | Path) -> Result:
         hist = _read_record(ImpactHistogram, "impact_histogram", data)
         parts = _read_record(PartTallies, "parts", data)
         contacts = _read_record(ContactForces, "contact_forces", data)
+        part_record = _read_record(PartRecord, "part_record", data)
+        part_contacts = _read_record(PartContacts, "part_contacts", data)
         kw = {f.name: data[f.name] if f.name in files else None for f in fields(Result)
-              if f.name not in ("impacts", "impact_histogram", "parts", "contact_forces", "meta")}
+              if f.name not in _RECORDS + ("meta",)}
     n_frames = len(kw["times"])
     for name, rel in meta.get("streamed", {}).items():
         file = path.parent / rel
@@ -530,7 +648,12 @@ def load_result(path: str | Path) -> Result:
             raise DrumsimError(f"{path}: its {name} were streamed to {file}, which is missing")
         meta["streamed"][name] = str(file)
         kw[name] = np.load(file, mmap_mode="r", allow_pickle=False)[:n_frames]
-    return Result(**kw, impacts=impacts, impact_histogram=hist, parts=parts, meta=meta, contact_forces=contacts)
+    return Result(**kw, impacts=impacts, impact_histogram=hist, parts=parts, meta=meta, contact_forces=contacts,
+                  part_record=part_record, part_contacts=part_contacts)
+
+
+#: Result fields saved as records of arrays (prefix.field), not as one array
+_RECORDS = ("impacts", "impact_histogram", "parts", "contact_forces", "part_record", "part_contacts")
 
 
 def _record_arrays(prefix: str, record: Any) -> dict[str, np.ndarray]:

@@ -128,6 +128,7 @@ def run(
         rec.start(ctx)
     sim.request(frozenset().union(*(r.needs for r in recorders)))
     take_impacts = "impacts" in cls.provides  # drained every frame, kept if a recorder reads them
+    take_parts = "parts" in cls.provides and bool(scene.parts)  # likewise the part contacts
     can_checkpoint = "checkpoint" in cls.provides
     wall_start = _time.perf_counter()
     settle_wall = previous.meta.get("settle_wall_time", 0.0) if previous is not None else 0.0
@@ -179,6 +180,8 @@ def run(
             sim.advance(k * frame_dt)
             frame = sim.frame()
             impacts = sim.take_impacts() if take_impacts else None
+            if take_parts:
+                frame.parts.contacts, frame.parts.cells = sim.take_part_contacts()
             for rec in recorders:
                 rec.record(k, frame, impacts)
             _take_contact_forces(sim, contacts)

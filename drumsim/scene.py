@@ -263,6 +263,96 @@ class FlatWall:
             raise _err(f"chamber.walls: wall from {self.start} to {self.end} has zero length")
 
 
+# ---------------------------------------------------------------------------------------------
+# Parts
+
+PART_SHAPES = ("round", "rectangle", "polygon")
+PART_MODES = ("fixed", "free")
+
+
+@dataclass(frozen=True)
+class Part:
+    """A part being finished: a rigid body of its own, fixed in the chamber or free among the media.
+
+    Outline (in the part's own frame; :mod:`drumsim.parts` turns it into surfaces): ``round``
+    (``radius``), ``rectangle`` (``size`` = [width, height]) or ``polygon`` (convex ``vertices``,
+    or a regular polygon of ``sides`` and circumradius ``radius``). Sides are flat; every corner is
+    rounded with ``edge_radius`` (deburred; 0 = sharp, a vertex), the rounding kept inside the
+    nominal outline. The part's frame has its origin at the centroid of the (rounded) outline, so
+    ``position`` is where its centre of mass is: in the chamber's body frame for a ``fixed`` part
+    (it turns with the chamber), in the lab frame at the start of settling for a ``free`` one (then
+    ``velocity`` [m/s] and ``spin`` [rad/s] are its start); ``angle`` [rad] turns the outline.
+
+    Mass and inertia: the part is its outline extruded by ``thickness`` [m] along the drum axis,
+    m = rho A t, I = rho t J (J the outline's polar second moment about the centroid). Without
+    ``thickness`` it takes t = 4/3 sqrt(A / pi), the mean thickness of the sphere whose cross-section
+    has the outline's area: the balls are spheres, so a round part without thickness weighs
+    exactly what a ball of its radius weighs (its inertia is the prism's, 1/2 m R^2, not 2/5 m R^2).
+    """
+
+    name: str
+    shape: str = "rectangle"
+    material: str = "steel"
+    mode: str = "fixed"
+    position: tuple[float, float] = (0.0, 0.0)  # m, centroid (body frame if fixed, lab if free)
+    angle: float = 0.0  # rad
+    radius: float | None = None  # m: round; polygon of ``sides``: circumradius
+    size: tuple[float, float] | None = None  # m: rectangle [width, height]
+    sides: int = 0  # polygon: a regular one of this many sides
+    vertices: tuple[tuple[float, float], ...] = ()  # m: polygon, convex, part frame
+    edge_radius: float = 0.0  # m, radius of every corner (0: sharp)
+    thickness: float | None = None  # m along the axis; None: 4/3 sqrt(A / pi)
+    velocity: tuple[float, float] = (0.0, 0.0)  # m/s, free parts
+    spin: float = 0.0  # rad/s, free parts
+
+    def __post_init__(self) -> None:
+        where = f"part '{self.name}'"
+        object.__setattr__(self, "position", _vec2(self.position, f"{where}: position"))
+        object.__setattr__(self, "velocity", _vec2(self.velocity, f"{where}: velocity"))
+        if self.size is not None:
+            object.__setattr__(self, "size", _vec2(self.size, f"{where}: size"))
+        try:
+            verts = tuple(_vec2(v, f"{where}: vertices") for v in self.vertices)
+        except TypeError:
+            raise _err(f"{where}: vertices {self.vertices!r} must be a list of [x, y] pairs") from None
+        object.__setattr__(self, "vertices", verts)
+        check_field_types(self, where)
+        if not self.name:
+            raise _err("part: a part needs a non-empty name")
+        if self.shape not in PART_SHAPES:
+            raise _err(f"{where}: shape '{self.shape}' is unknown (allowed: {', '.join(PART_SHAPES)})")
+        if self.mode not in PART_MODES:
+            raise _err(f"{where}: mode '{self.mode}' is unknown (allowed: {', '.join(PART_MODES)})")
+        given = {k for k in ("radius", "size") if getattr(self, k) is not None}
+        given |= {k for k in ("sides", "vertices") if getattr(self, k)}
+        wanted = {"round": [{"radius"}], "rectangle": [{"size"}],
+                  "polygon": [{"vertices"}, {"sides", "radius"}]}[self.shape]
+        if given not in wanted:
+            need = " or ".join(" and ".join(sorted(w)) for w in wanted)
+            raise _err(f"{where}: a {self.shape} part takes {need} (got {', '.join(sorted(given)) or 'none'})")
+        if self.radius is not None and not self.radius > 0:
+            raise _err(f"{where}: radius {self.radius} m must be > 0")
+        if self.size is not None and not (self.size[0] > 0 and self.size[1] > 0):
+            raise _err(f"{where}: size {list(self.size)} m must be > 0 in both directions")
+        if self.sides and (int(self.sides) != self.sides or self.sides < 3):
+            raise _err(f"{where}: sides {self.sides} must be a whole number >= 3")
+        if not self.edge_radius >= 0:
+            raise _err(f"{where}: edge_radius {self.edge_radius} m must be >= 0")
+        if self.shape == "round" and self.edge_radius:
+            raise _err(f"{where}: a round part has no edges (edge_radius {self.edge_radius} m must be 0)")
+        if self.thickness is not None and not self.thickness > 0:
+            raise _err(f"{where}: thickness {self.thickness} m must be > 0")
+        if self.mode == "fixed" and (self.velocity != (0.0, 0.0) or self.spin):
+            raise _err(f"{where}: a fixed part moves with the chamber; velocity and spin are for free parts")
+        from .parts import part_outline
+
+        part_outline(self)  # refuses a concave outline or an edge radius the outline cannot hold
+
+    @property
+    def is_free(self) -> bool:
+        return self.mode == "free"
+
+
 CHAMBER_SHAPES = ("circle", "polygon", "open")
 
 
@@ -362,6 +452,7 @@ class Scene:
     pairs: tuple[PairOverride, ...] = ()
     gravity: tuple[float, float] = (0.0, -STANDARD_GRAVITY)  # m/s^2, acts only with effect 'gravity'
     initial: InitialState = field(default_factory=InitialState)
+    parts: tuple[Part, ...] = ()  # rigid parts, fixed or free (drumsim.parts)
     duration: float = 1.0  # s, default length of a run
     frame_dt: float = 0.01  # s, default interval between recorded frames
     description: str = ""
@@ -377,6 +468,7 @@ class Scene:
         object.__setattr__(self, "species", tuple(self.species))
         object.__setattr__(self, "effects", tuple(self.effects))
         object.__setattr__(self, "pairs", tuple(self.pairs))
+        object.__setattr__(self, "parts", tuple(self.parts))
         object.__setattr__(self, "gravity", _vec2(self.gravity, "gravity"))
         check_field_types(self, "")
         if not self.name:
@@ -399,6 +491,7 @@ class Scene:
         if len(own) != len(self.materials):
             raise _err("materials: names must be unique")
         wanted = {s.material for s in self.species} | self.chamber.surface_materials()
+        wanted.update(p.material for p in self.parts)
         for p in self.pairs:
             wanted.update(p.materials)
         for name in sorted(wanted - own.keys()):
@@ -417,6 +510,7 @@ class Scene:
                 raise _err(f"initial.balls: species '{b.species}' is not in species ({', '.join(names)})")
         if self.initial.balls and any(s.count or s.fill is not None for s in self.species):
             raise _err("initial.balls: with explicit balls, species take no count or fill (give count = 0)")
+        self._check_parts()
         if not self.initial.balls:
             if self.chamber.shape == "open":
                 raise _err("initial: an open chamber has no inside to fill; place balls explicitly")
@@ -438,7 +532,7 @@ class Scene:
         """Number of balls of each species."""
         if self.initial.balls:
             return tuple(sum(1 for b in self.initial.balls if b.species == s.name) for s in self.species)
-        area = self.chamber.area
+        area = self.free_area
         return tuple(
             int(s.count) if s.count is not None
             else max(1, round(s.fill * area * RANDOM_CLOSE_PACKING_2D / (math.pi * s.radius.mean_square)))
@@ -492,14 +586,38 @@ class Scene:
         times count) at random close packing over the chamber's free area. The drum-milling
         convention: a bed filling the chamber to its centre line is J = 0.5. nan for an open
         chamber; :func:`bed_fill_fraction` gives it for sampled radii."""
-        area = self.chamber.area
+        area = self.free_area
         if not area > 0:
             return math.nan
         solid = sum(n * math.pi * s.radius.mean_square for n, s in zip(self.ball_counts(), self.species))
         return solid / RANDOM_CLOSE_PACKING_2D / area
 
+    @property
+    def free_area(self) -> float:
+        """Chamber area the balls can take [m^2]: inside the wall, less obstacles and parts."""
+        from .parts import part_outline
+
+        return self.chamber.area - sum(part_outline(p).area for p in self.parts)
+
+    def _check_parts(self) -> None:
+        from .parts import part_outline
+
+        names = [p.name for p in self.parts]
+        if len(set(names)) != len(names):
+            raise _err(f"parts: names must be unique (got {names})")
+        ch = self.chamber
+        for p in self.parts:
+            reach = math.hypot(*p.position) + part_outline(p).bounding_radius
+            if p.mode == "fixed" and ch.shape != "open" and reach >= ch.inscribed_radius:
+                raise _err(f"part '{p.name}' (centre {p.position}, reaching {part_outline(p).bounding_radius:.4g} m "
+                           f"from it) does not fit inside the chamber: {reach:.4g} m must be < the inscribed "
+                           f"radius {ch.inscribed_radius:.4g} m")
+            if p.mode == "free" and ch.shape != "open" and math.hypot(*p.position) >= ch.inscribed_radius:
+                raise _err(f"part '{p.name}': position {p.position} m lies outside the chamber "
+                           f"(allowed: within {ch.inscribed_radius:.4g} m of the centre)")
+
     def _check_fill(self) -> None:
-        area = self.chamber.area
+        area = self.free_area
         fill = self.fill_fraction
         if fill > MAX_FILL:
             raise _err(f"species: the balls cannot fit: their bed ({fill * area:.4g} m^2 at random close packing) "

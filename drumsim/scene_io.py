@@ -38,8 +38,8 @@ from .errors import SceneError
 from .materials import Material, PairOverride
 from .motion import (ROTATION_SPEED_KEYS, STANDARD_GRAVITY, Motion, Oscillation, Revolution, Rotation, Vibration,
                      _amplitude_from_gamma)
-from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, RadiusDistribution, Scene, Species,
-                    _finite, _vec2, vars_)
+from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, Part, RadiusDistribution, Scene,
+                    Species, _finite, _vec2, vars_)
 
 SCENES_DIR = Path(__file__).parent / "scenes"
 
@@ -360,7 +360,7 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
     d = _take(data, "scene", {
         "name": True, "description": False, "effects": False, "gravity": False, "duration": False,
         "frame_dt": False, "chamber": False, "motion": False, "species": False, "materials": False,
-        "pairs": False, "initial": False, "machine": False,
+        "pairs": False, "initial": False, "machine": False, "parts": False,
     })
     effects = d.get("effects", None if "machine" in d else ("gravity", "contact", "friction"))
     if effects is not None and not isinstance(effects, (list, tuple)):
@@ -372,9 +372,11 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
         _construct(Ball, f"initial.balls[{i}]", **_take(b, f"initial.balls[{i}]", _keys(Ball)))
         for i, b in enumerate(_as_list(ini.get("balls", []), "initial.balls")))
     initial = _construct(InitialState, "initial", balls=balls, settle_time=ini.get("settle_time"))
+    parts = tuple(_construct(Part, f"parts[{i}]", **_take(x, f"parts[{i}]", _keys(Part)))
+                  for i, x in enumerate(_as_list(d.get("parts", []), "parts")))
     top = dict(name=d["name"], description=d.get("description", ""),
                effects=tuple(effects) if effects is not None else None, initial=initial,
-               duration=d.get("duration", 1.0), frame_dt=d.get("frame_dt", 0.01))
+               duration=d.get("duration", 1.0), frame_dt=d.get("frame_dt", 0.01), parts=parts)
     if "machine" in d:
         return _machine_scene(d, top)
     missing = [k for k in ("chamber", "species") if k not in d]
@@ -514,13 +516,15 @@ def scene_to_dict(s: Scene) -> dict[str, Any]:
     scene, each value in the units it was stated in."""
     if s.machine is not None:
         top = dict(name=s.name, description=s.description, effects=s.effects, initial=s.initial,
-                   duration=s.duration, frame_dt=s.frame_dt)
+                   duration=s.duration, frame_dt=s.frame_dt, parts=s.parts)
         try:
             same = s.machine.scene(**top) == s
         except SceneError:
             same = False
         if same:
             out = {**_top_level(s), "machine": s.machine.to_dict()}
+            if s.parts:
+                out["parts"] = _parts_to(s)
             initial = _initial_to(s)
             if initial:
                 out["initial"] = initial
@@ -555,10 +559,18 @@ def scene_to_dict(s: Scene) -> dict[str, Any]:
     out["materials"] = {mat.name: {k: v for k, v in vars_(mat).items() if k != "name"} for mat in s.materials}
     if s.pairs:
         out["pairs"] = [_drop_none({**vars_(p), "materials": list(p.materials)}) for p in s.pairs]
+    if s.parts:
+        out["parts"] = _parts_to(s)
     initial = _initial_to(s)
     if initial:
         out["initial"] = initial
     return _plain(out)
+
+
+def _parts_to(s: Scene) -> list[dict[str, Any]]:
+    """[[parts]] tables: each part's given fields, defaults left out."""
+    defaults = {f.name: f.default for f in dataclasses.fields(Part)}
+    return [{k: v for k, v in _drop_none(vars_(p)).items() if k == "name" or v != defaults[k]} for p in s.parts]
 
 
 def _plain(value: Any) -> Any:

@@ -54,7 +54,11 @@ def get_backend(name: str | type[Backend]) -> type[Backend]:
 
 
 def check_scene(scene: Scene, cls: type[Backend]) -> None:
-    """Refuse, before the first step, a scene calling for an effect the backend cannot simulate."""
+    """Refuse, before the first step, a scene calling for an effect the backend cannot simulate, or
+    with rigid parts that it does not provide."""
+    if scene.parts and "parts" not in cls.provides:
+        raise BackendError(f"backend '{cls.name}' does not simulate rigid parts (scene '{scene.name}' has "
+                           f"{len(scene.parts)}); use backend='hertz' or 'pymunk'")
     missing = [e for e in scene.effects if e not in cls.supported_effects]
     if not missing:
         return

@@ -73,7 +73,22 @@ OUTPUTS: dict[str, str] = {
                       "the chamber [N m s] (NaN if not)",
     "impacts": "take_impacts(): every contact as it begins, with its normal closing speed",
     "checkpoint": "state() and restore(): continue a run exactly where it stopped",
+    "parts": "Frame.parts (rigid parts' poses and velocities) and take_part_contacts(): the part contacts "
+             "begun and the impulse and sliding work binned along each part's perimeter",
 }
+
+
+@dataclass
+class PartFrame:
+    """The rigid parts at one instant (P parts, scene order), lab frame, SI; and, filled in by the
+    run loop from ``take_part_contacts()``, what they met since the last frame."""
+
+    positions: np.ndarray  # (P, 2) [m], centroids
+    angles: np.ndarray  # (P,) [rad]
+    velocities: np.ndarray  # (P, 2) [m/s]
+    spins: np.ndarray  # (P,) [rad/s]
+    contacts: Any = None  # drumsim.result.PartContacts begun since the last frame
+    cells: np.ndarray | None = None  # (3, C, 2): per class and cell, normal impulse [N s], sliding work [J]
 
 
 @dataclass
@@ -93,6 +108,7 @@ class Frame:
     elastic_energy: float = math.nan  # J, stored in contacts now
     chamber_work: float = math.nan  # J, done by the chamber on the balls since t = 0
     chamber_angular_impulse: float = math.nan  # N m s, time integral since t = 0 of the balls' torque on the chamber
+    parts: PartFrame | None = None  # rigid parts (a backend that provides 'parts', a scene with parts)
 
 
 class Backend(ABC):
@@ -155,6 +171,11 @@ class Backend(ABC):
     def take_impacts(self) -> Impacts:
         """Contacts begun since the last call (or since t = 0); only if ``'impacts'`` is provided."""
         raise NotImplementedError(f"backend '{self.name}' does not provide impacts")
+
+    def take_part_contacts(self) -> tuple[Any, np.ndarray]:
+        """(PartContacts begun, cells (3, C, 2) of normal impulse [N s] and sliding work [J]) since the
+        last call; only if ``'parts'`` is provided."""
+        raise NotImplementedError(f"backend '{self.name}' does not provide parts")
 
     def request(self, outputs: frozenset[str]) -> None:
         """Told once, before settling: the outputs of ``provides`` that the run's recorders read. A

@@ -40,6 +40,8 @@ body_from_lab = jit(geometry.body_from_lab)
 lab_from_body = jit(geometry.lab_from_body)
 rigid_point_velocity = jit(geometry.rigid_point_velocity)
 contact_lever = jit(geometry.contact_lever)
+rounded_polygon_distance = jit(geometry.rounded_polygon_distance)
+perimeter_cell = jit(geometry.perimeter_cell)
 
 
 @jit

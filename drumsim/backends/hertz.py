@@ -35,7 +35,7 @@ from ..errors import BackendError, SceneError, TimeStepError
 from ..initial import InitialBalls, scene_geometry
 from ..result import ContactForces, Impacts
 from ..scene import Scene
-from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range, whole_number
+from .base import Backend, BackendOption, Frame, PartFrame, expected_impact_speed, in_range, whole_number
 
 #: The stable limit, as fractions of the contact time and the Rayleigh time.
 STABLE_CONTACT_FRACTION = 0.2
@@ -66,6 +66,12 @@ def time_step_limits(scene: Scene, balls: InitialBalls, impact_speed: float | No
             smallest[s] = k
     reps = list(smallest.values())
     surface_materials = {int(x) for x in geom.material}
+    parts = None
+    if scene.parts:
+        from ..parts import scene_parts_arrays
+
+        parts = scene_parts_arrays(scene)
+        surface_materials |= {int(x) for x in parts.material}
     for a in reps:
         ma = scene.materials[balls.material[a]]
         if ma.is_rigid:
@@ -82,6 +88,13 @@ def time_step_limits(scene: Scene, balls: InitialBalls, impact_speed: float | No
         for sm in surface_materials:
             pair = scene.pair(ma.name, scene.materials[sm].name)
             t_c = min(t_c, hertz_contact_time(balls.masses[a], balls.radii[a], pair.effective_modulus, v_ball))
+    if parts is not None:  # a free part's corners on the walls and on other parts
+        for p in np.flatnonzero(parts.free):
+            mp = scene.materials[parts.material[p]].name
+            for sm in surface_materials:
+                pair = scene.pair(mp, scene.materials[sm].name)
+                t_c = min(t_c, hertz_contact_time(parts.mass[p], parts.stiffness_radius[p], pair.effective_modulus,
+                                                  v_ball))
     return {"contact_time": t_c, "rayleigh_time": t_r, "impact_speed": v_ball,
             "dt_limit": min(STABLE_CONTACT_FRACTION * t_c, STABLE_RAYLEIGH_FRACTION * t_r)}
 
@@ -97,7 +110,7 @@ class HertzBackend(Backend):
     name: ClassVar[str] = "hertz"
     supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling"})
     provides: ClassVar[frozenset[str]] = frozenset({"elastic_energy", "chamber_work", "chamber_torque", "impacts",
-                                                    "checkpoint"})
+                                                    "checkpoint", "parts"})
     options: ClassVar[dict[str, BackendOption]] = {
         "dt_fraction": BackendOption(
             0.02, "time step as a fraction of the Hertz contact time at the highest expected impact speed "
@@ -133,7 +146,9 @@ class HertzBackend(Backend):
         super().__init__(scene, balls, dt=dt, options=options)
         from . import hertz_kernels as kern
 
-        self._k = kern
+        from . import part_kernels
+
+        self._k, self._pk = kern, part_kernels
         opt = self.option_values
         self.limits = time_step_limits(scene, balls, opt["impact_speed"])
         if dt is not None and dt > self.limits["dt_limit"]:
@@ -182,7 +197,9 @@ class HertzBackend(Backend):
 
         # neighbour lists and histories (H values a contact: the spring, and the recording's)
         self._h = kern.HISTORY_RECORDING if self._recording else 1
-        self.skin = opt["skin"] * float(self.r.min()) if n else 0.0
+        self._init_parts(scene, geom)
+        # (with no balls, only the parts' candidate lists use it: a tenth of a part's size)
+        self.skin = opt["skin"] * float(self.r.min()) if n else 0.1 * scene.chamber.radius * bool(scene.parts)
         cap = 8 * n + 64
         self.nb_start = np.zeros(n + 1, np.int64)
         self.nb_j = np.zeros(cap, np.int64)
@@ -228,6 +245,77 @@ class HertzBackend(Backend):
     def steps(self) -> int:
         return self._steps
 
+    # -- rigid parts (drumsim.parts; kernels in part_kernels) ---------------------------------
+
+    _PART_STATE = ("px", "pv", "pth", "pw", "pf", "pt", "pvp", "pwp", "px_ref", "pc_n", "pc_i", "pc_h", "pc_on",
+                   "pw_h", "pw_on", "pe_h", "pe_on", "pp_h", "pp_on")
+
+    def _init_parts(self, scene: Scene, geom) -> None:
+        """Arrays of the rigid parts (:class:`drumsim.parts.SceneParts`), or none."""
+        self.scene_parts = None
+        if not scene.parts:
+            return
+        from ..parts import scene_parts_arrays
+
+        sp = self.scene_parts = scene_parts_arrays(scene)
+        P, h = sp.n, self._h
+        self.px, self.pv = sp.position.copy(), sp.velocity.copy()
+        self.pth, self.pw = sp.angle.copy(), sp.spin.copy()
+        self.pf, self.pt = np.zeros((P, 2)), np.zeros(P)
+        self.pvp, self.pwp = self.pv.copy(), self.pw.copy()
+        self.pxt, self.px_ref = self.px.copy(), np.full((P, 2), 1e30)
+        self._pmass = np.where(sp.free, sp.mass, 0.0)
+        self._pfree = sp.free.astype(np.uint8)
+        kc = 64
+        self.pc_n, self.pc_i = np.zeros(P, np.int64), np.zeros((P, kc), np.int64)
+        self.pc_h, self.pc_on = np.zeros((P * kc, h)), np.zeros((P, kc), np.uint8)
+        maxv = int(max(o.n for o in sp.outlines))
+        n_s = geom.n_surfaces
+        self.pw_h, self.pw_on = np.zeros((P * maxv * n_s, h)), np.zeros(P * maxv * n_s, np.uint8)
+        ends: dict[tuple[float, float], int] = {}
+        for k, (ax, ay, bx, by) in enumerate(geom.segments):
+            for e in ((ax, ay), (bx, by)):
+                ends.setdefault((round(e[0], 12), round(e[1], 12)), k)
+        self._ends = np.array([[x, y, k] for (x, y), k in ends.items()], float).reshape(-1, 3)
+        self.pe_h, self.pe_on = np.zeros((P * len(self._ends), h)), np.zeros(P * len(self._ends), np.uint8)
+        self.pp_h, self.pp_on = np.zeros((P * P * maxv, h)), np.zeros(P * P * maxv, np.uint8)
+        self._pmaxv = maxv
+        self.pcells = np.zeros((3, sp.n_cells, 2))
+        self.prows, self.prows_n = np.zeros((1024, 11)), np.zeros(1, np.int64)
+        self.penergy = np.zeros(1)
+
+    def _parts(self):
+        """The kernels' Parts, or None (no parts: compiled out)."""
+        sp = self.scene_parts
+        if sp is None:
+            return None
+        pk = self._pk
+        body = pk.Body(self.px, self.pv, self.pth, self.pw, self.pf, self.pt, self._pmass, sp.inertia, self._pfree,
+                       sp.material, sp.place, sp.inner, sp.start, sp.rho, sp.stiffness_radius, sp.bound, self.pxt,
+                       self.pvp, self.pwp, self.px_ref)
+        tables = pk.Tables(sp.feature_start, sp.cell0, sp.ncell, sp.feature_s0, sp.feature_length)
+        con = pk.Contacts(self.pc_n, self.pc_i, self.pc_h, self.pc_on, self.pw_h, self.pw_on, self._ends, self.pe_h,
+                          self.pe_on, self.pp_h, self.pp_on, self._pmaxv)
+        log = pk.Log(self.pcells, self.prows, self.prows_n, self.geometry.n_surfaces, self.penergy)
+        return pk.Parts(body, tables, con, log)
+
+    def take_part_contacts(self):
+        from ..result import PartContacts
+
+        if self.scene_parts is None:
+            return PartContacts.empty(), np.zeros((3, 0, 2))
+        k = int(self.prows_n[0])
+        rows = PartContacts.from_rows(self.prows[:k])
+        cells = self.pcells.copy()
+        self.prows_n[0] = 0
+        self.pcells[:] = 0.0
+        return rows, cells
+
+    def _part_frame(self) -> PartFrame | None:
+        if self.scene_parts is None:
+            return None
+        return PartFrame(self.px.copy(), self.pth.copy(), self.pv.copy(), self.pw.copy())
+
     def settle(self, duration: float) -> None:
         m = self.scene.motion
         off = m.offset(0.0)
@@ -240,6 +328,9 @@ class HertzBackend(Backend):
         self.diag[:2] = 0.0
         self.imp_n[0] = 0
         self.contacts_n[0] = 0
+        if self.scene_parts is not None:
+            self.prows_n[0] = 0
+            self.pcells[:] = 0.0
 
     def advance(self, t_end: float) -> None:
         self._step_to(t_end)
@@ -251,12 +342,14 @@ class HertzBackend(Backend):
             k = self._k
             e = k.elastic_energy(self._balls(), k.pose_at(path, 0), self._normal(), self._friction(),
                                  self._pairs(), self._walls())
+            if self.scene_parts is not None:
+                e += float(self.penergy[0])  # the part contacts' springs at the last force evaluation
         return Frame(time=self.time, positions=self.x.copy(), velocities=self.v.copy(), angles=self.th.copy(),
                      spins=self.w.copy(), chamber_angle=float(path.ang[0]),
                      chamber_offset=np.array([path.offx[0], path.offy[0]]),
                      chamber_angular_velocity=float(path.om[0]), chamber_velocity=np.array([path.vx[0], path.vy[0]]),
                      elastic_energy=float(e), chamber_work=float(self.diag[0]),
-                     chamber_angular_impulse=float(self.diag[1]))
+                     chamber_angular_impulse=float(self.diag[1]), parts=self._part_frame())
 
     def time_step_bounds(self) -> tuple[dict[str, float], float]:
         """The steps [s] each bound allows (the automatic dt is the smallest) and the impact speed
@@ -309,6 +402,8 @@ class HertzBackend(Backend):
 
     def state(self) -> dict[str, np.ndarray]:
         out = {k: getattr(self, k).copy() for k in self._STATE}
+        if self.scene_parts is not None:
+            out.update({k: getattr(self, k).copy() for k in self._PART_STATE})
         out["clock"] = np.array([self._origin, float(self._count), float(self._started), float(self._steps)])
         return out
 
@@ -320,8 +415,10 @@ class HertzBackend(Backend):
             now, steps, started = state["clock"][:3]
             state["clock"] = np.array([now, 0.0, started, steps])
             state["counters"] = np.asarray(state["counters"])[:2]
-        for k in self._STATE:
+        for k in self._STATE + (self._PART_STATE if self.scene_parts is not None else ()):
             setattr(self, k, np.array(state[k]))
+        if self.scene_parts is not None:
+            self.pxt = self.px.copy()
         if self.nb_h.shape[-1] != self._h or self.wc_h.shape[-1] != self._h:
             raise BackendError(f"backend 'hertz': the checkpoint keeps {self.nb_h.shape[-1]} history values a "
                                f"contact, this run {self._h} (record_contact_forces must be as it was)")
@@ -373,7 +470,7 @@ class HertzBackend(Backend):
         if self._spare is None or len(self._spare.j) != cap:
             self._spare = k.Pairs(np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, self._h)),
                                   np.zeros(cap, np.uint8))
-        return k.Neighbours(self.skin, self.option_values["neighbor_search"] == "cells", self.x_ref, self.xb,
+        return k.Neighbours(self.skin, self.option_values["neighbor_search"] == "cells" and n > 0, self.x_ref, self.xb,
                             self.xb_ref, self._spare)
 
     def _initial_forces(self) -> None:
@@ -391,9 +488,16 @@ class HertzBackend(Backend):
             if status == k.DONE:
                 break
             self._grow(status)
+        parts = self._parts()
+        if parts is not None:
+            self._pk.fixed_poses(parts.body, pose, self.px)
+            self.pxt[:] = self.px
+            while not self._pk.build_candidates(self.x, self.r, self.skin, parts.body, parts.contacts):
+                self._grow(self._pk.PART_CANDIDATES_FULL)
+                parts = self._parts()
         k.compute_forces(self.time, self._dt, self._balls(), self.v, self.w, pose, self._g[0], self._g[1],
                          self._normal(), self._friction(), self.mur if self._rolling_on else None,
-                         self._pairs(), self._walls(), self._log(), self._record())
+                         self._pairs(), self._walls(), self._log(), self._record(), parts)
 
     def _grow(self, status: int) -> None:
         """More room after a kernel call stopped with ``status``."""
@@ -419,6 +523,18 @@ class HertzBackend(Backend):
             self.imp = np.concatenate([self.imp, np.zeros_like(self.imp)])
         elif status == k.CONTACTS_FULL:
             self.contacts = np.concatenate([self.contacts, np.zeros_like(self.contacts)])
+        elif status == self._pk.PART_CANDIDATES_FULL:
+            p, kc = self.pc_i.shape
+            for name in ("pc_i", "pc_on"):
+                old = getattr(self, name)
+                new = np.zeros((p, 2 * kc), old.dtype)
+                new[:, :kc] = old
+                setattr(self, name, new)
+            h = np.zeros((p, 2 * kc, self._h))
+            h[:, :kc] = self.pc_h.reshape(p, kc, self._h)
+            self.pc_h = h.reshape(p * 2 * kc, self._h)
+        elif status == self._pk.PART_ROWS_FULL:
+            self.prows = np.concatenate([self.prows, np.zeros_like(self.prows)])
 
     def _step_to(self, t_end: float) -> None:
         if not self._started:
@@ -436,7 +552,7 @@ class HertzBackend(Backend):
             else:
                 done, status = k.run_steps(n, self._dt, path, self._balls(), self._g[0], self._g[1], self._normal(),
                                            fric, mur, self._pairs(), self._walls(), self._neighbours(), self._log(),
-                                           self._record(), self._scratch)
+                                           self._record(), self._scratch, self._parts())
             self._count += done
             self._steps += done
             n_total -= done
@@ -450,6 +566,11 @@ class HertzBackend(Backend):
         self.x += n * dt * self.v + 0.5 * (n * dt) ** 2 * np.asarray(self._g)
         self.v += n * dt * np.asarray(self._g)
         self.th += n * dt * self.w
+        if self.scene_parts is not None:  # free parts fly too; fixed ones keep their start (no contacts)
+            free = self.scene_parts.free
+            self.px[free] += n * dt * self.pv[free] + 0.5 * (n * dt) ** 2 * np.asarray(self._g)
+            self.pv[free] += n * dt * np.asarray(self._g)
+            self.pth[free] += n * dt * self.pw[free]
         return n
 
     def _check_health(self) -> None:

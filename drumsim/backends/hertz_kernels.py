@@ -43,6 +43,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from . import part_kernels as _parts
 from .compiled import jit as _jit
 from .compiled import jit_inline as _jit_inline
 from .compiled import (
@@ -486,11 +487,14 @@ def to_accelerations(b):
 
 
 @_jit
-def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec):
-    """Accelerations at time t into b.acc (N, 2) and b.alpha (N,): the force terms in turn."""
+def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, parts):
+    """Accelerations at time t into b.acc (N, 2) and b.alpha (N,): the force terms in turn; rigid
+    parts' (``parts`` None: none, compiled out) into theirs (:mod:`.part_kernels`)."""
     body_forces(b, gx, gy)
     ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec)
     wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec)
+    if parts is not None:
+        _parts.forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, walls, parts, log)
     to_accelerations(b)
 
 
@@ -563,7 +567,7 @@ def kick(b, dt):
 
 
 @_jit
-def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch):
+def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch, parts):
     """Up to ``n_steps`` velocity-Verlet steps; step k ends at time ``path.t[k]`` with the
     chamber at that row of ``path`` (the caller computes the times from a global step count, so
     that how steps are split into calls never changes them).
@@ -583,8 +587,14 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
         # 1. neighbour upkeep
         drift_trial(b, dt, scratch.xt)
         body_positions(scratch.xt, pose, nbr.xb)
-        if needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2):
+        rebuilt = needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2)
+        if rebuilt:
             status = rebuild(scratch.xt, b.r, nbr, pairs, walls, log.counters)
+            if status != DONE:
+                return k, status
+        if parts is not None:
+            status = _parts.upkeep(scratch.xt, b.r, nbr.skin, pose, dt, parts, rebuilt, log.imp_n,
+                                   log.imp.shape[0], pairs.start[n] + room)
             if status != DONE:
                 return k, status
         if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
@@ -594,9 +604,13 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
                 return k, CONTACTS_FULL
         # 2. half kick, drift
         kick_drift(b, dt, scratch)
+        if parts is not None:
+            _parts.kick_drift(parts.body, dt, pose)
         # 3. forces at the new time
         compute_forces(path.t[k], dt, b, scratch.vp, scratch.wp, pose, gx, gy, normal, fric, mur,
-                       pairs, walls, log, rec)
+                       pairs, walls, log, rec, parts)
         # 4. half kick
         kick(b, dt)
+        if parts is not None:
+            _parts.kick(parts.body, dt)
     return n_steps, DONE

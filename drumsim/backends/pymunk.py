@@ -49,7 +49,7 @@ from ..errors import TimeStepError
 from ..initial import InitialBalls, scene_geometry
 from ..result import Impacts
 from ..scene import Scene
-from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range, whole_number
+from .base import Backend, BackendOption, Frame, PartFrame, expected_impact_speed, in_range, whole_number
 
 #: A user dt is refused above this travel per step, in smallest radii: past one radius a ball's
 #: centre can cross a zero-thickness lifter or another ball within one step; half of that leaves
@@ -97,7 +97,8 @@ class PymunkBackend(Backend):
     name: ClassVar[str] = "pymunk"
     supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling"})
     #: no elastic_energy: contacts are rigid constraints, they store none
-    provides: ClassVar[frozenset[str]] = frozenset({"chamber_work", "chamber_torque", "impacts", "checkpoint"})
+    provides: ClassVar[frozenset[str]] = frozenset({"chamber_work", "chamber_torque", "impacts", "checkpoint",
+                                                    "parts"})
     options: ClassVar[dict[str, BackendOption]] = {
         "step_fraction": BackendOption(
             0.1, "automatic dt: largest travel per step at the expected top speed, in smallest radii "
@@ -146,7 +147,14 @@ class PymunkBackend(Backend):
         self.r = balls.radii.astype(float)
         self.inertia = balls.inertias.astype(float)
         self.mat = balls.material.astype(np.int64)
-        r_min = float(self.r.min())
+        self.scene_parts = None
+        if scene.parts:
+            from ..parts import scene_parts_arrays
+
+            self.scene_parts = scene_parts_arrays(scene)
+        # the length steps and slop are measured in: the smallest ball (a tenth of the smallest part without balls)
+        r_min = float(self.r.min()) if n else 0.1 * min(o.equal_area_radius for o in self.scene_parts.outlines)
+        self._r_min = r_min
         effects = set(scene.effects)
         self._contact_on = "contact" in effects
         self._rolling_on = "rolling" in effects and self._contact_on
@@ -187,6 +195,7 @@ class PymunkBackend(Backend):
         mats = scene.materials
         ball_mats = sorted({int(m) for m in self.mat})
         wall_mats = sorted({int(m) for m in geom.material})
+        part_mats = sorted({int(m) for m in self.scene_parts.material}) if self.scene_parts is not None else []
         friction_on = "friction" in effects
         e_pairs, mu_pairs = {}, {}
         for a in ball_mats:
@@ -199,13 +208,22 @@ class PymunkBackend(Backend):
                 p = scene.pair(mats[a].name, mats[w].name)
                 e_pairs[("b", a), ("w", w)] = p.restitution
                 mu_pairs[("b", a), ("w", w)] = p.friction if friction_on else 0.0
+            for q in part_mats:
+                p = scene.pair(mats[a].name, mats[q].name)
+                e_pairs[("b", a), ("p", q)] = p.restitution
+                mu_pairs[("b", a), ("p", q)] = p.friction if friction_on else 0.0
+        for q in part_mats:  # parts against walls and each other
+            for other in [("w", w) for w in wall_mats] + [("p", q2) for q2 in part_mats if q2 >= q]:
+                p = scene.pair(mats[q].name, mats[other[1]].name)
+                e_pairs[("p", q), other] = p.restitution
+                mu_pairs[("p", q), other] = p.friction if friction_on else 0.0
         self.elasticity, e_miss = fit_products(e_pairs)
         self.friction, mu_miss = fit_products(mu_pairs)
         self.mu_r = np.array([[scene.pair(a.name, b.name).rolling_friction for b in mats] for a in mats]).reshape(
             len(mats), len(mats))
 
         def ctype(key) -> int:
-            return 1 + key[1] + (len(mats) if key[0] == "w" else 0)
+            return 1 + key[1] + len(mats) * {"b": 0, "w": 1, "p": 2}[key[0]]
 
         self.pair_handlers: dict[str, dict[str, float]] = {}
         for p in sorted(set(e_miss) | set(mu_miss)):
@@ -248,9 +266,11 @@ class PymunkBackend(Backend):
                 self.elasticity[key], self.friction[key], ctype(key))
         space.add(self.chamber, *(s for s, _ in shapes))
         self.n_shapes_chamber = len(shapes)
+        self._add_parts(pymunk, ctype)
 
         # -- batch buffers and id -> index (0..N-1 balls, N the chamber)
-        ids = np.array([b.id for b in self.bodies] + [self.chamber.id], dtype=np.uint64)
+        ids = np.array([b.id for b in self.bodies] + [self.chamber.id] + [b.id for b in self._part_bodies_in_order],
+                       dtype=np.uint64)
         B, A = batch.BodyFields, batch.ArbiterFields
         check = batch.Buffer()
         batch.get_space_bodies(space, B.BODY_ID, check)
@@ -271,16 +291,24 @@ class PymunkBackend(Backend):
             # per step: the bodies' state for the momentum balance; of the arbiters, the bodies,
             # the first-contact flag and the normal (which surface), and the impulse only for rolling
             self._state_fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+            if self.scene_parts is not None:
+                self._state_fields |= B.ANGLE
             lay = batch.get_body_layout(self._state_fields)
+            self._angle_col = lay[B.ANGLE][0] if self.scene_parts is not None else 0
             self._scols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
             self._sstride = lay.float_stride
             self._arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
-            if self._rolling_on:
+            if self._rolling_on or self.scene_parts is not None:
                 self._arb_fields |= A.TOTAL_IMPULSE
+            if self.scene_parts is not None:
+                self._arb_fields |= A.CONTACT_COUNT | A.POINT_A_1 | A.POINT_B_1 | A.POINT_A_2 | A.POINT_B_2
             lay = batch.get_arbiter_layout(self._arb_fields)
             self._istride, self._fstride = lay.int_stride, lay.float_stride
             self._acols = (lay[A.BODY_A_ID][0], lay[A.BODY_B_ID][0], lay[A.IS_FIRST_CONTACT][0], lay[A.NORMAL][0],
-                           lay[A.TOTAL_IMPULSE][0] if self._rolling_on else 0)
+                           lay[A.TOTAL_IMPULSE][0] if (self._rolling_on or self.scene_parts is not None) else 0)
+            if self.scene_parts is not None:
+                self._pcols = tuple(lay[f][0] for f in (A.CONTACT_COUNT, A.POINT_A_1, A.POINT_B_1, A.POINT_A_2,
+                                                        A.POINT_B_2))
             gx, gy = space.gravity
             self._kern_balls = (balls.masses.astype(float), self.inertia, self.r, self.mat, float(gx), float(gy))
             seg = np.ascontiguousarray(geom.segments, dtype=float).reshape(-1, 4)
@@ -289,7 +317,7 @@ class PymunkBackend(Backend):
                                    geom.surface_class.astype(np.int64), self.mu_r)
             self._chamber_id = np.uint64(self.chamber.id)
         self._buf_arb = batch.Buffer()
-        self._torque = np.zeros(n + 1)  # [N m], rolling torques for the next step (0 for the chamber)
+        self._torque = np.zeros(len(ids))  # [N m], rolling torques for the next step (0 for the chamber)
         self._buf_torque = batch.Buffer()
         self._buf_torque.set_float_buf(self._torque)
         self._torque_field = B.TORQUE
@@ -305,6 +333,110 @@ class PymunkBackend(Backend):
         self._work = 0.0
         self._ang_impulse = 0.0
         self._pose_cache: tuple[int, np.ndarray] | None = None
+
+    # -- rigid parts (drumsim.parts; kernel in pymunk_parts) -------------------------------------
+
+    def _add_parts(self, pymunk, ctype) -> None:
+        """A body per part after the chamber: free parts dynamic (their mass and inertia from the
+        outline, not pymunk's), then fixed ones kinematic, moved with the chamber."""
+        self._part_bodies: list = []  # scene order
+        self._part_bodies_in_order: list = []  # body order: free, then fixed
+        sp = self.scene_parts
+        if sp is None:
+            return
+        order = [p for p in range(sp.n) if sp.free[p]] + [p for p in range(sp.n) if not sp.free[p]]
+        self._part_row = np.zeros(sp.n, np.int64)
+        bodies = {}
+        for rank, p in enumerate(order):
+            if sp.free[p]:
+                body = pymunk.Body(float(sp.mass[p]), float(sp.inertia[p]))
+                body.velocity, body.angular_velocity = tuple(sp.velocity[p]), float(sp.spin[p])
+            else:
+                body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position, body.angle = tuple(sp.position[p]), float(sp.angle[p])
+            o = sp.outlines[p]
+            if o.round:
+                shape = pymunk.Circle(body, o.rho)
+            else:
+                shape = pymunk.Poly(body, [tuple(v) for v in o.inner], radius=o.rho)
+            key = ("p", int(sp.material[p]))
+            shape.elasticity, shape.friction, shape.collision_type = (
+                self.elasticity[key], self.friction[key], ctype(key))
+            shapes = [shape] if self._contact_on else []
+            self.space.add(body, *shapes)
+            bodies[p] = body
+            self._part_row[p] = self.n + 1 + rank
+        self._part_bodies = [bodies[p] for p in range(sp.n)]
+        self._part_bodies_in_order = [bodies[p] for p in order]
+        self._n_free = int(sp.free.sum())
+        self._prows = np.zeros((1024, 11))
+        self._prows_n = np.zeros(1, np.int64)
+        self._pcells = np.zeros((3, sp.n_cells, 2))
+
+    def _part_log(self):
+        from .part_kernels import Log
+
+        return Log(self._pcells, self._prows, self._prows_n, self.geometry.n_surfaces, np.zeros(1))
+
+    def _part_arbiters(self, ai, af, state, h: float, t: float):
+        """The arbiters that touch no part, after reducing those that do (pymunk_parts)."""
+        from .pymunk_parts import part_arbiters
+
+        sp = self.scene_parts
+        if len(self._prows) - self._prows_n[0] < 2 * len(ai):
+            self._prows = np.concatenate([self._prows, np.zeros((len(self._prows) + 2 * len(ai), 11))])
+        m, inertia, radii, mat, gx, gy = self._kern_balls
+        seg, bounds, conc, conv, _, _, mu_r = self._kern_geometry
+        keep, work, ang = part_arbiters(
+            ai, af, self._acols, self._pcols, self._id_table, self._chamber_id, state, self._scols, self._angle_col,
+            self._vel_prev, self.n, m, inertia, radii, mat, self._ch, h, t, self._rolling_on, mu_r, sp.inner, sp.start,
+            sp.rho, self._part_row, sp.free, sp.mass, sp.inertia, sp.material, sp.feature_start, sp.cell0, sp.ncell,
+            sp.feature_s0, sp.feature_length, seg, bounds, conc, conv, gx, gy, self._n_free, self._imp, self._imp_n,
+            self._part_log(), self._torque)
+        self._work += work
+        self._ang_impulse += ang
+        return ai[keep], af[keep]
+
+    def _place_fixed_parts(self, k: int, dt: float | None) -> None:
+        """Fixed parts at the chamber's analytic pose of step k: with ``dt``, by secant velocities
+        over the coming step (as the chamber); without, put there at rest."""
+        sp = self.scene_parts
+        if sp is None:
+            return
+        th, x, y = self._pose(k)
+        c, s = math.cos(th), math.sin(th)
+        for p in np.flatnonzero(~sp.free):
+            bx, by, a = sp.place[p]
+            target = (x + c * bx - s * by, y + s * bx + c * by)
+            body = self._part_bodies[p]
+            if dt is None:
+                body.position, body.angle = target, th + a
+                body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+            else:
+                pos = body.position
+                body.velocity = ((target[0] - pos.x) / dt, (target[1] - pos.y) / dt)
+                body.angular_velocity = (th + a - body.angle) / dt
+
+    def take_part_contacts(self):
+        from ..result import PartContacts
+
+        if self.scene_parts is None:
+            return PartContacts.empty(), np.zeros((3, 0, 2))
+        k = int(self._prows_n[0])
+        rows = self._prows[:k]
+        rows = rows[np.lexsort((rows[:, 9], rows[:, 4], rows[:, 2], rows[:, 1], rows[:, 0]))]
+        self._prows_n[0] = 0
+        cells = self._pcells.copy()
+        self._pcells[:] = 0.0
+        return PartContacts.from_rows(rows), cells
+
+    def _part_frame(self, rec: np.ndarray, cols) -> PartFrame | None:
+        """The parts from the bulk body read ``rec`` (all bodies), columns (angle, position, velocity, spin)."""
+        if self.scene_parts is None:
+            return None
+        o_a, o_p, o_v, o_w = cols
+        r = rec[self._part_row]
+        return PartFrame(r[:, o_p:o_p + 2].copy(), r[:, o_a].copy(), r[:, o_v:o_v + 2].copy(), r[:, o_w].copy())
 
     # -- chamber shapes ----------------------------------------------------------------------
 
@@ -376,6 +508,9 @@ class PymunkBackend(Backend):
         self._imp_n[0] = 0
         for body in self.bodies:  # ball angles count from t = 0
             body.angle = 0.0
+        if self.scene_parts is not None:
+            self._prows_n[0] = 0
+            self._pcells[:] = 0.0
 
     def advance(self, t_end: float) -> None:
         target = int(math.ceil(t_end / self._dt - 1e-9))
@@ -395,7 +530,8 @@ class PymunkBackend(Backend):
         buf = self._buf_bodies
         buf.clear()
         b.get_space_bodies(self.space, self._all_fields, buf)
-        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n + 1, -1)[: self.n]
+        every = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._layout_all.float_stride)
+        rec = every[: self.n]
         lay, B = self._layout_all, b.BodyFields
         o_a, o_p, o_v, o_w = (lay[B.ANGLE][0], lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
         m, t = self.scene.motion, self._time
@@ -405,12 +541,13 @@ class PymunkBackend(Backend):
             chamber_angle=float(m.angle(t)), chamber_offset=np.asarray(m.offset(t), dtype=float).copy(),
             chamber_angular_velocity=float(m.angular_velocity(t)),
             chamber_velocity=np.asarray(m.velocity(t), dtype=float).copy(),
-            chamber_work=self._work, chamber_angular_impulse=self._ang_impulse)
+            chamber_work=self._work, chamber_angular_impulse=self._ang_impulse,
+            parts=self._part_frame(every, (o_a, o_p, o_v, o_w)))
 
     def time_step_bounds(self) -> tuple[dict[str, float], float]:
         """The steps [s] each bound allows (the automatic dt is the smallest) and the top speed [m/s]
         the travel bound was taken at (:func:`drumsim.plan`)."""
-        r_min = float(self.r.min())
+        r_min = self._r_min
         frac = self.option_values["step_fraction"]
         return ({f"travel per step: {frac:g} r_min at {self.top_speed:.3g} m/s": frac * r_min / self.top_speed,
                  "frame interval": self.scene.frame_dt}, self.top_speed)
@@ -438,7 +575,7 @@ class PymunkBackend(Backend):
             "pymunk_version": self._pm.version,
             "dt_auto": self.dt_auto,
             "top_speed": self.top_speed,
-            "dt_limit": MAX_STEP_FRACTION * float(self.r.min()) / self.top_speed,
+            "dt_limit": MAX_STEP_FRACTION * self._r_min / self.top_speed,
             "pymunk_dt": self._h,
             "substeps": self._sub,
             "iterations": sp.iterations,
@@ -451,9 +588,9 @@ class PymunkBackend(Backend):
             "solver": self.option_values["solver"],
             "wall_segments": self.n_wall_segments,
             "wall_sagitta": self.sagitta,
-            "wall_sagitta_over_r_min": self.sagitta / float(self.r.min()) if self.n else 0.0,
+            "wall_sagitta_over_r_min": self.sagitta / self._r_min if self.n else 0.0,
             "wall_deviation": self.wall_deviation,
-            "wall_thickness": self.option_values["wall_thickness"] * float(self.r.min()),
+            "wall_thickness": self.option_values["wall_thickness"] * self._r_min,
             "chamber_shapes": self.n_shapes_chamber,
             "ball_inertia": "2/5 m r^2 (sphere)",
             "shape_elasticity": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.elasticity.items()},
@@ -470,6 +607,8 @@ class PymunkBackend(Backend):
             "chamber": np.array([self.chamber.position.x, self.chamber.position.y, self.chamber.angle]),
             "torque": self._torque.copy(),
             "clock": np.array([self._time, float(self._steps), float(self._clock), self._work, self._ang_impulse]),
+            **({} if self.scene_parts is None else {"parts": np.array(
+                [[*b.position, b.angle, *b.velocity, b.angular_velocity] for b in self._part_bodies])}),
         }
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
@@ -484,6 +623,8 @@ class PymunkBackend(Backend):
         t, steps, clock, work, ang = state["clock"]
         self._time, self._steps, self._clock = float(t), int(steps), int(clock)
         self._work, self._ang_impulse = float(work), float(ang)
+        for body, (x, y, a, vx, vy, w) in zip(self._part_bodies, state.get("parts", ())):
+            body.position, body.angle, body.velocity, body.angular_velocity = (x, y), a, (vx, vy), w
         self._vel_prev = self._read_velocities()
 
     # -- stepping ----------------------------------------------------------------------------
@@ -512,6 +653,7 @@ class PymunkBackend(Backend):
             vx, vy = (x1 - p.x) / dt, (y1 - p.y) / dt
             body.velocity = (vx, vy)
         self._ch = (x1, y1, th1, vx, vy, om)
+        self._place_fixed_parts(k_next, dt)
 
     def _hold_chamber(self, k: int) -> None:
         """Chamber at rest at the analytic pose of step k (settling; a static scene)."""
@@ -520,6 +662,7 @@ class PymunkBackend(Backend):
         body.position, body.angle = (x, y), th
         body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
         self._ch = (x, y, th, 0.0, 0.0, 0.0)
+        self._place_fixed_parts(k, None)
 
     def _read_velocities(self) -> np.ndarray:
         """(N + 1, 3) vx, vy, spin of the balls and the chamber."""
@@ -527,7 +670,7 @@ class PymunkBackend(Backend):
         buf.clear()
         b = self._batch.BodyFields
         self._batch.get_space_bodies(self.space, b.VELOCITY | b.ANGULAR_VELOCITY, buf)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n + 1, 3).copy()
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 3).copy()
 
     def _step(self, t_end: float) -> None:
         """One backend step: `substeps` pymunk steps, each reduced by the kernel. Written flat:
@@ -551,6 +694,8 @@ class PymunkBackend(Backend):
             af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
             if len(self._imp) - self._imp_n[0] < len(ai):
                 self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
+            if self.scene_parts is not None:
+                ai, af = self._part_arbiters(ai, af, state, h, t_end - (sub_n - 1 - sub) * h)
             work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
                              self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
                              t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
