@@ -168,6 +168,33 @@ class PartOutline:
         return PartCells(np.array(feature, np.int64), np.array(kind, np.int64), np.array(c_s0), np.array(c_len),
                          cell0, ncell.astype(np.int64), fs0, flen)
 
+    def points_at(self, s: np.ndarray) -> np.ndarray:
+        """(M, 2) [m] the outline points at arc lengths ``s`` (M,) [m] from the start of face 0
+        (part frame; taken modulo the perimeter)."""
+        s = np.mod(np.asarray(s, float), self.perimeter)
+        if self.round:
+            a = s / self.rho
+            return self.rho * np.stack([np.cos(a), np.sin(a)], axis=1)
+        cells = self.cells(1, 1, 1)
+        n = self.n
+        e = np.roll(self.inner, -1, axis=0) - self.inner
+        a = np.arctan2(-e[:, 0], e[:, 1])
+        out = np.zeros((len(s), 2))
+        for f in range(2 * n):
+            lo, ln = cells.feature_s0[f], cells.feature_length[f]
+            sel = (s >= lo) & (s <= lo + ln) if ln > 0 else np.zeros(len(s), bool)
+            if not sel.any():
+                continue
+            u = (s[sel] - lo) / ln
+            if f < n:
+                start = self.inner[f] + self.rho * np.array([math.cos(a[f]), math.sin(a[f])])
+                out[sel] = start + u[:, None] * e[f]
+            else:
+                k = f - n
+                ang = a[k - 1] + u * self.corner_turns()[k]
+                out[sel] = self.inner[k] + self.rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        return out
+
     def polyline(self, per_corner: int = 16) -> np.ndarray:
         """(M, 2) [m] points round the outline (closed: the last equals the first), part frame."""
         if self.round:

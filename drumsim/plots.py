@@ -302,3 +302,102 @@ def line_plot(sweep, x: str, metric: str, *, by: str | None = None, ax=None, pat
     if by is not None:
         ax.legend(fontsize="small")
     return _save(fig, path)
+
+
+# --- rigid parts: finishing intensity along the outline, impact energy per class ---------------------
+
+
+def _cell_segments(outline, s0, length, per_cell: int = 4):
+    """(C, per_cell + 1, 2) [m] polylines of the perimeter cells (a sharp corner: a point)."""
+    u = np.linspace(0.0, 1.0, per_cell + 1)
+    s = s0[:, None] + u[None, :] * length[:, None]
+    return outline.points_at(s.ravel()).reshape(len(s0), per_cell + 1, 2)
+
+
+def plot_part_outlines(results, start: float | None = None, path=None, title: str = ""):
+    """Each part's outline coloured by the media's sliding power and impact energy rate per unit
+    length [W/m] (``results``: one run or several seeds of one setup, pooled by their mean), a
+    matplotlib Figure; sharp corners (no length) as dots coloured by their value per edge [W]."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+
+    from .metrics.parts import part_intensity
+    from .parts import part_outline
+
+    results = list(results) if isinstance(results, (list, tuple)) else [results]
+    runs = [part_intensity(r, start) for r in results]
+    scene = results[0].scene
+    names = list(runs[0])
+    rows = (("sliding_power", "sliding power F_n |v_t| [W/m]"), ("energy_rate", "impact energy rate 1/2 m* v_n^2 [W/m]"))
+    fig, axes = plt.subplots(len(rows), len(names), figsize=(3.2 * len(names) + 0.8, 6.2), squeeze=False)
+    for j, name in enumerate(names):
+        outline = part_outline(scene.parts[j])
+        x = runs[0][name]
+        seg = _cell_segments(outline, x.cell_s0, x.cell_length)
+        events = sum(r[name].events for r in runs)
+        for i, (key, label) in enumerate(rows):
+            ax = axes[i, j]
+            per_len = np.mean([r[name].per_length(key) for r in runs], axis=0)
+            per_edge = np.mean([getattr(r[name], key) for r in runs], axis=0)
+            finite = per_len[np.isfinite(per_len)]
+            norm = Normalize(0.0, float(finite.max()) if len(finite) and finite.max() > 0 else 1.0)
+            ax.fill(*outline.polyline().T, color="0.92", zorder=0)
+            lc = LineCollection(seg[np.isfinite(per_len)], array=per_len[np.isfinite(per_len)], cmap="viridis",
+                                norm=norm, linewidths=5)
+            ax.add_collection(lc)
+            sharp = ~np.isfinite(per_len)
+            if sharp.any():
+                ax.scatter(seg[sharp, 0, 0], seg[sharp, 0, 1], c=per_edge[sharp], cmap="magma", s=40, zorder=3,
+                           edgecolors="k", linewidths=0.5)
+            fig.colorbar(lc, ax=ax, shrink=0.7)
+            ax.set_aspect("equal")
+            ax.autoscale_view()
+            ax.margins(0.15)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            t = x.totals[key]
+            ax.set_title(f"{name}: {label.split(' [')[0]}\nfaces {t['faces']:.3g}, edges {t['edges']:.3g} W "
+                         f"({events} impacts)", fontsize=8)
+        axes[0, j].set_ylabel(rows[0][1], fontsize=7)
+        axes[1, j].set_ylabel(rows[1][1], fontsize=7)
+    fig.suptitle(f"{title or scene.name}: media on the parts, window {runs[0][names[0]].duration:.3g} s x "
+                 f"{len(results)} run(s)", fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_part_classes(setups: dict, start: float | None = None, path=None):
+    """Histograms of the normal impact energy per part-contact class (media-part, part-part,
+    part-wall), one line per setup (``setups``: label -> list of runs, pooled), with the event counts."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from .metrics.parts import part_impact_classes
+    from .result import PART_CLASSES
+
+    fig, axes = plt.subplots(1, len(PART_CLASSES), figsize=(4.2 * len(PART_CLASSES), 3.4), squeeze=False)
+    edges = np.geomspace(1e-10, 1e0, 41)
+    for label, runs in setups.items():
+        got = [part_impact_classes(r, start) for r in runs]
+        for k, name in enumerate(PART_CLASSES.values()):
+            e = np.concatenate([g[name].energies for g in got])
+            axes[0, k].stairs(np.histogram(e, edges)[0], edges, label=f"{label} ({len(e)} events)")
+    for k, name in enumerate(PART_CLASSES.values()):
+        ax = axes[0, k]
+        ax.set_xscale("log")
+        ax.set_xlabel("normal impact energy 1/2 m* v_n^2 [J]")
+        ax.set_ylabel("contacts")
+        ax.set_title(name)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig

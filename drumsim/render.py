@@ -174,7 +174,7 @@ class _Panel:
     """Draws the frames of one result into (H, W, 3) uint8 RGB arrays."""
 
     def __init__(self, result, size: tuple[int, int], color_by: str, speed_range: tuple[float, float] | None,
-                 frames: np.ndarray, label: str | None = None):
+                 frames: np.ndarray, label: str | None = None, parts_by: str | None = None):
         from .geometry import _wall_point
         from .initial import scene_geometry
 
@@ -216,6 +216,70 @@ class _Panel:
             self.ball_colors = self.levels[np.asarray(result.species) % len(self.levels)]
         self.background = np.empty((self.height, self.width - self.bar_width, 3), dtype=np.uint8)
         self.background[:] = BACKGROUND
+        self._init_parts(scene, parts_by)
+        self.palette_levels = self.levels if self.part_levels is None else np.concatenate([self.levels,
+                                                                                            self.part_levels])
+
+    def _init_parts(self, scene, parts_by: str | None) -> None:
+        """Rigid parts (Scene.parts) from the result's part record: outlines, and with ``parts_by``
+        ('sliding_work' or 'impact_energy') each perimeter cell's value accumulated up to each frame,
+        per unit length (a sharp corner per its part's mean cell length), scaled to the run's largest."""
+        self.part_polys, self.part_levels, self.part_cells = [], None, None
+        rec = self.result.part_record
+        if not scene.parts or rec is None:
+            if parts_by is not None:
+                raise DrumsimError("render: parts_by needs a result with rigid parts and their part record")
+            return
+        from .parts import part_outline
+        from .plots import _cell_segments
+
+        outlines = [part_outline(p) for p in scene.parts]
+        self.part_polys = [o.polyline(8) for o in outlines]
+        if parts_by is None:
+            return
+        if parts_by == "sliding_work":
+            per_frame = rec.sliding_work[:, 0, :]
+        elif parts_by == "impact_energy":
+            rows = self.result.part_contacts.of_kind("media-part")
+            per_frame = np.zeros(rec.sliding_work.shape[::2])
+            k = np.searchsorted(self.result.times, rows.time).clip(0, len(per_frame) - 1)
+            np.add.at(per_frame, (k, rows.cell), rows.energies)
+        else:
+            raise DrumsimError(f"render: parts_by {parts_by!r} is unknown (allowed: 'sliding_work', 'impact_energy')")
+        length = rec.cell_length.copy()
+        for p in range(len(outlines)):
+            mine = rec.cell_part == p
+            length[mine & (length <= 0)] = np.mean(length[mine & (length > 0)]) if (mine & (length > 0)).any() else 1.0
+        acc = np.cumsum(per_frame, axis=0) / length[None, :]
+        top = float(acc[-1].max()) if acc.size and acc[-1].max() > 0 else 1.0
+        self.part_levels = _speed_colors()
+        self.part_value = np.clip(acc / top, 0.0, 1.0)  # (F, C)
+        self.part_cells = [_cell_segments(o, rec.cell_s0[rec.cell_part == p], rec.cell_length[rec.cell_part == p], 2)
+                           for p, o in enumerate(outlines)]
+
+    def _draw_parts(self, d, k: int, lw: int) -> None:
+        from .geometry import to_lab_frame
+
+        rec, view = self.result.part_record, self.view
+        start = 0
+        for p, poly in enumerate(self.part_polys):
+            angle, pos = float(rec.angles[k, p]), rec.positions[k, p]
+            if not np.all(np.isfinite(pos)):
+                continue
+            px = view.to_pixels(to_lab_frame(poly, angle, pos))
+            d.polygon([tuple(q) for q in px], fill=OBSTACLE, outline=OUTLINE)
+            if self.part_cells is None:
+                continue
+            cells = self.part_cells[p]
+            level = np.round(self.part_value[k, start:start + len(cells)] * (SPEED_LEVELS - 1)).astype(int)
+            for seg, lev in zip(cells, level):
+                q = view.to_pixels(to_lab_frame(seg, angle, pos))
+                color = tuple(int(v) for v in self.part_levels[lev])
+                if np.allclose(q[0], q[-1]):  # a sharp corner: a dot
+                    d.ellipse([q[0][0] - 2 * lw, q[0][1] - 2 * lw, q[0][0] + 2 * lw, q[0][1] + 2 * lw], fill=color)
+                else:
+                    d.line([tuple(x) for x in q], fill=color, width=3 * lw)
+            start += len(cells)
 
     def _fit_view(self, frames: np.ndarray) -> View:
         """The smallest view holding the chamber outline at every drawn frame (and, in an open
@@ -292,6 +356,8 @@ class _Panel:
         img = Image.fromarray(rgb)
         d = ImageDraw.Draw(img)
         lw = max(1, round(self.height / 240))
+        if self.part_polys:
+            self._draw_parts(d, k, lw)
         for line in self.outline:
             px = view.to_pixels(to_lab_frame(line, angle, offset))
             d.line([tuple(p) for p in px], fill=OUTLINE, width=lw, joint="curve")
@@ -400,7 +466,7 @@ def _write_gif(path: Path, indexed, palette: _Palette, fps: float, n: int, progr
 
 
 def render_frame(result, k: int = -1, *, color_by: str = "species", size: tuple[int, int] = (480, 480),
-                 speed_range: tuple[float, float] | None = None) -> np.ndarray:
+                 speed_range: tuple[float, float] | None = None, parts_by: str | None = None) -> np.ndarray:
     """Frame ``k`` of ``result`` (default: the last; negative counts from the end) as an (H, W, 3)
     uint8 RGB array, drawn as in a GIF, e.g. to save as a PNG or show with ``imshow``."""
     w, h = _check(25.0, size, 1, color_by, None)
@@ -414,7 +480,7 @@ def render_frame(result, k: int = -1, *, color_by: str = "species", size: tuple[
     k = int(k) % result.n_frames
     frames = np.arange(result.n_frames)
     rng = _speed_range([result], [frames], speed_range) if color_by == "speed" else None
-    return _Panel(result, (w, h), color_by, rng, frames).draw(k)
+    return _Panel(result, (w, h), color_by, rng, frames, parts_by=parts_by).draw(k)
 
 
 def frame_png(result, k: int = -1, *, size: tuple[int, int] = (360, 360), **kwargs) -> bytes:
@@ -446,7 +512,8 @@ def frame_html(result, k: int = -1, *, size: tuple[int, int] = (360, 360)) -> st
 
 def export_gif(result, path: str | Path, *, color_by: str = "species", fps: float = 25.0,
                size: tuple[int, int] = (480, 480), every: int = 1, max_frames: int | None = None,
-               speed_range: tuple[float, float] | None = None, progress: bool | None = None) -> Path:
+               speed_range: tuple[float, float] | None = None, progress: bool | None = None,
+               parts_by: str | None = None) -> Path:
     """Write ``result`` as a looping GIF at ``path`` and return the path.
 
     color_by: 'species' (legend) or 'speed' (colour bar; lab-frame speed, range ``speed_range``
@@ -454,13 +521,15 @@ def export_gif(result, path: str | Path, *, color_by: str = "species", fps: floa
     GIF delays are whole centiseconds, so e.g. fps 30 plays at 33).
     size: (width, height) [px]. every: draw every ``every``-th recorded frame. max_frames: at most
     this many frames. progress: a progress bar (default: when stderr is a terminal and the GIF is
-    long). The GIF plays at real time when ``fps * every * frame_dt == 1``.
+    long). The GIF plays at real time when ``fps * every * frame_dt == 1``. parts_by:
+    'sliding_work' or 'impact_energy' colours each rigid part's outline by what the media have done
+    to it so far, per unit length (viridis, scaled to the run's largest).
     """
     w, h = _check(fps, size, every, color_by, max_frames)
     frames = _frames(result, every, max_frames)
     rng = _speed_range([result], [frames], speed_range) if color_by == "speed" else None
-    panel = _Panel(result, (w, h), color_by, rng, frames)
-    palette = _Palette(panel.levels)
+    panel = _Panel(result, (w, h), color_by, rng, frames, parts_by=parts_by)
+    palette = _Palette(panel.palette_levels)
     return _write_gif(Path(path), (palette.index(panel.draw(int(k))) for k in frames), palette, fps,
                       len(frames), progress)
 

@@ -612,9 +612,17 @@ class Scene:
                 raise _err(f"part '{p.name}' (centre {p.position}, reaching {part_outline(p).bounding_radius:.4g} m "
                            f"from it) does not fit inside the chamber: {reach:.4g} m must be < the inscribed "
                            f"radius {ch.inscribed_radius:.4g} m")
-            if p.mode == "free" and ch.shape != "open" and math.hypot(*p.position) >= ch.inscribed_radius:
-                raise _err(f"part '{p.name}': position {p.position} m lies outside the chamber "
-                           f"(allowed: within {ch.inscribed_radius:.4g} m of the centre)")
+            if p.mode == "free" and ch.shape != "open":
+                from .geometry import chamber_geometry, to_body_frame
+
+                geom = chamber_geometry(ch, {m.name: k for k, m in enumerate(self.materials)})
+                o = part_outline(p)
+                c, sn = math.cos(p.angle), math.sin(p.angle)
+                ring = o.polyline(4) @ np.array([[c, sn], [-sn, c]]) + np.asarray(p.position)
+                body = to_body_frame(ring, float(self.motion.angle(0.0)), self.motion.offset(0.0))
+                if not geom.inside(body).all():
+                    raise _err(f"part '{p.name}': at position {p.position} m and angle {p.angle} rad its outline "
+                               "reaches outside the chamber (allowed: wholly inside the wall)")
 
     def _check_fill(self) -> None:
         area = self.free_area

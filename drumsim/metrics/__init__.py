@@ -14,6 +14,7 @@ One concept a module:
 ``energy``     kinetic energy, dissipated power, torque on the chamber, power draw
 ``impacts``    impact rates and speed and energy distributions per contact class
 ``mixing``     Lacey mixing index, segregation of two species
+``parts``      finishing intensity on rigid parts along their perimeters; part contacts per class
 =============  ===================================================================================
 
 Every metric takes a Result or an :class:`Analysis` of one. Several metrics of one result share
@@ -34,6 +35,7 @@ from .bed import (FLIGHT_GAP, LINK_GAP, STARTUP_TURN, Analysis, BedCentreOfMass,
 from .energy import DissipatedPower, KineticEnergy, PowerDraw, dissipated_power, kinetic_energy, power_draw, \
     torque_from_momentum
 from .impacts import ImpactClass, ImpactSpectrum, impact_energies, impact_spectrum, reference_impact_speed
+from .parts import PartImpactClass, PartIntensity, part_impact_classes, part_intensity
 from .mixing import Mixing, Segregation, default_cell, layer_labels, mixing_index, segregation, species_labels
 from .regime import (CASCADING_SAGITTA, CATARACTING_FLIGHT, CENTRIFUGING_COVERAGE, CENTRIFUGING_RIGID,
                      FLOW_REGIMES, FROUDE_RANGES, QUIET_ENERGY, RIGID_TOLERANCE, SLIPPING_SLIP, SLUMPING_QUIET,
@@ -57,6 +59,8 @@ METRICS = {
     "segregation": segregation,  # radial segregation of two species
     "velocity_field": velocity_field,  # binned mean velocity, drum frame
     "active_layer": active_layer,  # flowing-layer thickness [m]
+    "part_intensity": part_intensity,  # per part and perimeter cell: impacts, energy, load, sliding power
+    "part_impact_classes": part_impact_classes,  # media-part, part-part, part-wall: rates, energy percentiles
 }
 
 __all__ = sorted(name for name, value in dict(globals()).items()
