@@ -512,7 +512,7 @@ class Scene:
             raise _err("initial.balls: with explicit balls, species take no count or fill (give count = 0)")
         self._check_parts()
         if not self.initial.balls:
-            if self.chamber.shape == "open":
+            if self.chamber.shape == "open" and any(s.count or s.fill is not None for s in self.species):
                 raise _err("initial: an open chamber has no inside to fill; place balls explicitly")
             self._check_fill()
 

@@ -217,8 +217,9 @@ def expected_impact_speed(scene: Scene, balls: InitialBalls) -> float:
             pts.append(geom.segments.reshape(-1, 2))
         if len(geom.convex):
             pts.append(geom.convex[:, :2])
+        pts += [np.array([p.position]) for p in scene.parts]
         pts = np.concatenate(pts)
-        height = float(np.ptp(pts[:, 1]) + np.ptp(pts[:, 0])) + 2 * float(balls.radii.max())
+        height = float(np.ptp(pts[:, 1]) + np.ptp(pts[:, 0])) + (2 * float(balls.radii.max()) if balls.n else 0.0)
         reach = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
     m = scene.motion
     v0 = float(np.max(np.hypot(balls.velocities[:, 0], balls.velocities[:, 1])
