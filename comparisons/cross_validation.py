@@ -36,7 +36,8 @@ from pathlib import Path
 
 import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
 
-SCENES = ("rolling", "cascading", "cataracting", "centrifuging", "hexagonal_barrel", "oscillating", "part_in_drum")
+SCENES = ("rolling", "cascading", "cataracting", "centrifuging", "hexagonal_barrel", "oscillating", "part_in_drum",
+          "part_fixture", "free_parts")
 #: start [s] of the steady window where the default (drumsim.metrics.steady_window) is too early:
 #: the slow rolling drum's ribbed liner carries the settled bed to ~28 deg by ~1 s, after which it
 #: flows steadily; the centrifuging drum throws balls during its 0.5 s spin-up, which land on the

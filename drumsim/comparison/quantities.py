@@ -22,7 +22,7 @@ import numpy as np
 from .. import metrics as M
 from ..geometry import CONTACT_CLASSES
 from ..metrics.surface import layer_thickness
-from ..result import Result
+from ..result import PART_CLASSES, Result
 
 #: Where a band comes from.
 RESOLUTION, LITERATURE, PROCESS = "measurement resolution", "literature", "process-engineering need"
@@ -126,6 +126,44 @@ def _impact_quantities() -> tuple[Quantity, ...]:
     return tuple(out)
 
 
+#: Rigid parts compared one by one (Scene.parts in order; a scene with more compares the first ones).
+MAX_PARTS = 4
+
+
+def _free_parts(scene) -> int:
+    return sum(p.is_free for p in scene.parts)
+
+
+def _part_quantities() -> tuple[Quantity, ...]:
+    """Per part-contact class (media-part, part-part, part-wall: drumsim.metrics.parts), the rate and
+    energy rate of the contacts the run kept (from a tenth of sqrt(2 g r)) and the percentiles of
+    their impact energy; per part (#0 .. MAX_PARTS-1) the media's impact rate and sliding power on
+    its faces and on its edges, and the normal load on it."""
+    applies = {"media-part": lambda scene: bool(scene.parts),
+               "part-part": lambda scene: len(scene.parts) > 1 and _free_parts(scene) > 0,
+               "part-wall": lambda scene: _free_parts(scene) > 0}
+    out = []
+    for cls in PART_CLASSES.values():
+        k = _key(cls)
+        out += [Quantity(f"part_contact_rate_{k}", f"{cls} contacts (rigid parts)", "1/s", _rel(0.2),
+                         "20 %, as the impact rates", PROCESS, applies=applies[cls]),
+                Quantity(f"part_energy_rate_{k}", f"{cls} impact energy rate", "W", _rel(0.2),
+                         "20 %, as the impact rates", PROCESS, applies=applies[cls])]
+        out += [Quantity(f"part_energy_p{q}_{k}", f"{cls} impact energy 1/2 m* v_n^2, {q}th percentile", "J",
+                         _rel(0.2), "20 %, as the impact rate", PROCESS, "items", applies[cls]) for q in PERCENTILES]
+    for p in range(MAX_PARTS):
+        has = (lambda scene, p=p: len(scene.parts) > p)
+        for where in ("faces", "edges"):
+            out += [Quantity(f"part{p}_impact_rate_{where}", f"part #{p}: media impacts on its {where}", "1/s",
+                             _rel(0.2), "20 %, as the impact rates", PROCESS, applies=has),
+                    Quantity(f"part{p}_sliding_power_{where}", f"part #{p}: media sliding power sum F_n |v_t| on its "
+                             f"{where}", "W", _rel(0.2), "20 %: the resolution of wear rates built on it",
+                             PROCESS, applies=has)]
+        out.append(Quantity(f"part{p}_load", f"part #{p}: mean normal load of the media", "N", _rel(0.1),
+                            "10 %, as the power it transmits", PROCESS, applies=has))
+    return tuple(out)
+
+
 #: The quantities compared, in report order. Angles are reported in degrees.
 QUANTITIES: tuple[Quantity, ...] = (
     Quantity("angle_of_repose", "dynamic angle of repose", "deg",
@@ -169,6 +207,7 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("mixing", "Lacey mixing index at the end", "", lambda res, ref: 0.1,
              "0.1: Lacey values closer than that read as the same state of mixing", PROCESS, "single"),
     *_impact_quantities(),
+    *_part_quantities(),
     Quantity("regime", "flow regime", "", lambda res, ref: math.nan,
              "the same regime on both setups, seed by seed", RESOLUTION, "category"),
 )
@@ -288,6 +327,7 @@ def read(result: Result | M.Analysis, start: float | None = None) -> tuple[dict[
             values[f"impact_energy_p{q}_{k}"] = float(np.percentile(e, q)) if len(e) else nan
             readings[f"impact_speed_p{q}_{k}"] = _percentile_items(times, v_items, q, rate)
             readings[f"impact_energy_p{q}_{k}"] = _percentile_items(times, e_items, q, rate)
+    _read_parts(res, times, mask, interval, values, readings)
     if not math.isfinite(v_min):  # the run kept no impact rows: no impact quantity, rather than zeros
         for k in values:
             if k.startswith("impact_"):
@@ -297,6 +337,61 @@ def read(result: Result | M.Analysis, start: float | None = None) -> tuple[dict[
     values["_regime"] = reg.regime
     values["_froude"] = reg.froude
     return values, readings
+
+
+def _read_parts(res: Result, times, mask, interval, values, readings) -> None:
+    """The part quantities (:func:`_part_quantities`) of one run into ``values`` and ``readings``;
+    NaN where the run has no part record (or the scene not the part)."""
+    nan = math.nan
+    w_frames = len(times)
+    names = [q.name for q in _part_quantities()]
+    for name in names:
+        values[name] = nan
+        readings[name] = Series(times, np.full(w_frames, nan), np.zeros(w_frames))
+    rec, rows = res.part_record, res.part_contacts
+    if rec is None or rows is None or not w_frames:
+        return
+    t0, t1 = float(times[0]), float(times[-1])
+    duration = t1 - t0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per_s = np.where(interval > 0, 1.0 / np.where(interval > 0, interval, 1.0), nan)
+    keep = (rows.time > t0 + 1e-12) & (rows.time <= t1 + 1e-12) & ~((rows.kind == 1) & (rows.part > rows.other))
+    rr = rows.select(keep)
+    frame_of = np.searchsorted(times, rr.time - 1e-12, side="left").clip(0, w_frames - 1)
+    energies = rr.energies
+    for code, cls in PART_CLASSES.items():
+        k = _key(cls)
+        sel = rr.kind == code
+        fk, e = frame_of[sel], energies[sel]
+        count = np.bincount(fk, minlength=w_frames).astype(float)
+        rate = Series(times, count * per_s, interval)
+        readings[f"part_contact_rate_{k}"] = rate
+        readings[f"part_energy_rate_{k}"] = Series(times, np.bincount(fk, weights=e, minlength=w_frames) * per_s,
+                                                   interval)
+        values[f"part_contact_rate_{k}"] = len(fk) / duration if duration > 0 else nan
+        values[f"part_energy_rate_{k}"] = float(e.sum()) / duration if duration > 0 else nan
+        order = np.argsort(fk, kind="stable")
+        items = np.split(e[order], np.searchsorted(fk[order], np.arange(1, w_frames)))
+        for q in PERCENTILES:
+            values[f"part_energy_p{q}_{k}"] = float(np.percentile(e, q)) if len(e) else nan
+            readings[f"part_energy_p{q}_{k}"] = _percentile_items(times, items, q, rate)
+    frames = np.flatnonzero(mask)
+    media = rr.select(rr.kind == 0)
+    media_frame = frame_of[rr.kind == 0]
+    for p in range(min(len(rec.names), MAX_PARTS)):
+        cells = rec.cell_part == p
+        load = rec.impulse[frames][:, 0, cells].sum(axis=1) * per_s
+        readings[f"part{p}_load"] = Series(times, load, interval)
+        values[f"part{p}_load"] = float(rec.impulse[frames[1:]][:, 0, cells].sum()) / duration if duration > 0 else nan
+        for where, edge in (("faces", 0), ("edges", 1)):
+            mine = cells & (rec.cell_kind == edge)
+            slide = rec.sliding_work[frames][:, 0, mine].sum(axis=1)
+            readings[f"part{p}_sliding_power_{where}"] = Series(times, slide * per_s, interval)
+            values[f"part{p}_sliding_power_{where}"] = float(slide[1:].sum()) / duration if duration > 0 else nan
+            hit = (media.part == p) & mine[media.cell]
+            count = np.bincount(media_frame[hit], minlength=w_frames).astype(float)
+            readings[f"part{p}_impact_rate_{where}"] = Series(times, count * per_s, interval)
+            values[f"part{p}_impact_rate_{where}"] = float(hit.sum()) / duration if duration > 0 else nan
 
 
 def _concat(items: list) -> np.ndarray:
