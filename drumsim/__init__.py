@@ -18,9 +18,9 @@ __version__ = "0.1.0"
 from .errors import BackendError, DrumsimError, RecorderError, SceneError, TimeStepError
 from .materials import PRESETS, Material, PairOverride
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
-from .result import ImpactHistogram, Impacts, PartTallies, Result, load_result
-from .recorders import FrameRecorder, ImpactRecorder, PartTally
-from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, RadiusDistribution, Scene,
+from .result import ImpactHistogram, Impacts, PartContacts, PartRecord, PartTallies, Result, load_result
+from .recorders import FrameRecorder, ImpactRecorder, PartRecorder, PartTally
+from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, Part, RadiusDistribution, Scene,
                     Species, bed_fill_fraction)
 from .scene_io import bundled_scenes, load_scene
 from .run import run
@@ -31,7 +31,8 @@ from .backends import BACKENDS, available_backends, get_backend
 __all__ = [
     "run", "plan", "Plan", "initial_balls", "InitialBalls", "load_scene", "bundled_scenes", "load_result",
     "Result", "Impacts", "ImpactHistogram", "PartTallies", "FrameRecorder", "ImpactRecorder", "PartTally",
-    "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "FlatWall", "Ball",
+    "PartRecorder", "PartRecord", "PartContacts",
+    "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "Part", "FlatWall", "Ball",
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
     "Revolution", "bed_fill_fraction",
     "BACKENDS", "available_backends", "get_backend",

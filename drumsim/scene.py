@@ -612,17 +612,38 @@ class Scene:
                 raise _err(f"part '{p.name}' (centre {p.position}, reaching {part_outline(p).bounding_radius:.4g} m "
                            f"from it) does not fit inside the chamber: {reach:.4g} m must be < the inscribed "
                            f"radius {ch.inscribed_radius:.4g} m")
-            if p.mode == "free" and ch.shape != "open":
-                from .geometry import chamber_geometry, to_body_frame
+            self._check_part_clear(p)
 
-                geom = chamber_geometry(ch, {m.name: k for k, m in enumerate(self.materials)})
-                o = part_outline(p)
-                c, sn = math.cos(p.angle), math.sin(p.angle)
-                ring = o.polyline(4) @ np.array([[c, sn], [-sn, c]]) + np.asarray(p.position)
-                body = to_body_frame(ring, float(self.motion.angle(0.0)), self.motion.offset(0.0))
-                if not geom.inside(body).all():
-                    raise _err(f"part '{p.name}': at position {p.position} m and angle {p.angle} rad its outline "
-                               "reaches outside the chamber (allowed: wholly inside the wall)")
+    def _check_part_clear(self, p: Part) -> None:
+        """Refuse a part that starts reaching outside the wall or into a lifter, a flat wall or an
+        obstacle (its outline against points along every segment, 1/50 of it apart; touching is allowed)."""
+        from .geometry import chamber_geometry, rounded_polygon_distance, to_body_frame
+        from .parts import part_outline
+
+        geom = chamber_geometry(self.chamber, {m.name: k for k, m in enumerate(self.materials)})
+        o = part_outline(p)
+        # the part's pose in the chamber's body frame at t = 0
+        if p.mode == "fixed":
+            centre, angle = np.asarray(p.position), p.angle
+        else:
+            a0 = float(self.motion.angle(0.0))
+            centre, angle = to_body_frame(np.asarray(p.position), a0, self.motion.offset(0.0)), p.angle - a0
+        c, sn = math.cos(angle), math.sin(angle)
+        ring = o.polyline(4) @ np.array([[c, sn], [-sn, c]]) + centre
+        where = f"part '{p.name}' at position {p.position} m, angle {p.angle} rad"
+        if geom.closed and not geom.inside(ring).all():
+            raise _err(f"{where}: its outline reaches outside the chamber (allowed: wholly inside the wall)")
+        u = np.linspace(0.0, 1.0, 51)[:, None]
+        for ax, ay, bx, by in geom.segments:
+            pts = np.array([ax, ay]) + u * np.array([bx - ax, by - ay]) - centre
+            local = pts @ np.array([[c, -sn], [sn, c]])
+            if min(rounded_polygon_distance(x, y, o.inner, o.rho)[0] for x, y in local) < -1e-9 * o.bounding_radius:
+                raise _err(f"{where}: overlaps the wall or lifter from ({ax:.4g}, {ay:.4g}) to ({bx:.4g}, {by:.4g}) m "
+                           "(allowed: clear of every surface)")
+        for cx, cy, r in geom.convex:
+            x, y = (np.array([cx, cy]) - centre) @ np.array([[c, -sn], [sn, c]])
+            if rounded_polygon_distance(x, y, o.inner, o.rho)[0] < r * (1 - 1e-9):
+                raise _err(f"{where}: overlaps the obstacle at ({cx:.4g}, {cy:.4g}) m (allowed: clear of every surface)")
 
     def _check_fill(self) -> None:
         area = self.free_area

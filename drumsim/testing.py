@@ -36,7 +36,9 @@ from .scene import Ball, InitialState, RadiusDistribution, Species, bundled_scen
 #: name -> check(backend class). Read in order; see :func:`check_backend`.
 CHECKS: dict[str, Callable[[type[Backend]], None]] = {}
 
-DRUM_SCENES = [s for s in bundled_scenes() if load_scene(s).chamber.shape != "open"]
+#: the bundled drums, but free_parts (ceramic media in a steel barrel: a 3e-7 s hertz step, ~30 CPU s
+#: for the check's 0.15 s; its free parts are checked by a_free_part_gains_the_chamber_work)
+DRUM_SCENES = [s for s in bundled_scenes() if load_scene(s).chamber.shape != "open" and s != "free_parts"]
 
 
 def all_impacts() -> list:
@@ -205,8 +207,10 @@ def check_drum_scene_runs(cls, name):
         geom = scene_geometry(scene)
         assert np.all((im.i >= 0) & (im.i < n))
         assert np.all(im.j[im.kind == 0] < n) and np.all(im.j[im.kind == 0] != im.i[im.kind == 0])
-        assert np.all((im.j[im.kind > 0] >= 0) & (im.j[im.kind > 0] < geom.n_surfaces))
-        assert np.array_equal(im.kind[im.kind > 0], geom.surface_class[im.j[im.kind > 0]])
+        # surface ids: the chamber's, then one per rigid part (class ball-part)
+        classes = np.concatenate([geom.surface_class, np.full(len(scene.parts), 2)])
+        assert np.all((im.j[im.kind > 0] >= 0) & (im.j[im.kind > 0] < len(classes)))
+        assert np.array_equal(im.kind[im.kind > 0], classes[im.j[im.kind > 0]])
         # the histogram counts every row, in its class and frame interval
         hist = r.impact_histogram
         for code, cl in ((0, "ball-ball"), (1, "ball-wall"), (2, "ball-part")):
@@ -383,3 +387,36 @@ def check_initial_balls_are_spheres(cls):
     scene = load_scene("hexagonal_barrel")
     b = initial_balls(scene, 0)
     np.testing.assert_allclose(b.inertias, 0.4 * b.masses * b.radii ** 2)
+
+
+@_check("a_free_part_gains_the_chamber_work")
+def check_a_free_part_gains_the_chamber_work(cls):
+    """A free elastic, frictionless part alone in a shaken drum gains exactly the chamber's work
+    (to 3 % of its largest gain: pymunk's e = 1 is a velocity target; hertz is within 1e-4), stays
+    inside, and meets the wall as part-wall contact rows; a backend without 'parts' refuses parts."""
+    from .materials import PRESETS
+    from .motion import Vibration
+    from .scene import Chamber, Part, Scene
+
+    mat = replace(PRESETS["steel"], name="elastic", restitution=1.0, friction=0.0, rolling_friction=0.0,
+                  youngs_modulus=1e8)
+    part = Part("plate", size=(0.03, 0.02), edge_radius=0.002, material="elastic", mode="free",
+                position=(0.0, 0.02), angle=0.3, velocity=(0.3, 0.0), spin=2.0)
+    scene = Scene(name="part_alone", chamber=Chamber(shape="circle", radius=0.1, material="elastic"),
+                  species=(Species("media", RadiusDistribution.fixed(0.003), "elastic", count=0),),
+                  materials=(mat,), effects=("gravity", "contact"), parts=(part,),
+                  motion=Motion(vibrations=(Vibration((0.004, 0.004), 12.0),)),
+                  initial=InitialState(settle_time=0.0), duration=0.3, frame_dt=0.005)
+    if "parts" not in cls.provides:
+        with _raises(BackendError, "rigid parts"):
+            _run(scene, cls)
+        return
+    r = _run(scene, cls)
+    rec = r.part_record
+    assert rec is not None and rec.positions.shape == (r.n_frames, 1, 2)
+    assert len(r.part_contacts.of_kind("part-wall")) >= 2
+    body = [to_body_frame(rec.positions[k, 0], r.chamber_angle[k], r.chamber_offset[k]) for k in range(r.n_frames)]
+    assert np.all(np.hypot(*np.transpose(body)) < 0.1)
+    if "chamber_work" in cls.provides:
+        gain = r.total_energy - r.total_energy[0]
+        assert np.max(np.abs(r.chamber_work - gain)) < 0.03 * np.max(np.abs(gain))

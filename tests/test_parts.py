@@ -138,7 +138,7 @@ def test_a_ball_on_a_face_and_on_a_rounded_edge_has_hertz_peak_force(where):
     assert abs(np.hypot(*sim.v[0]) - v) < 1e-3 * v  # e = 1: it rebounds at its speed
 
 
-def _alone(backend):
+def _alone(backend, motion=None):
     mat = _material("elastic")
     part = Part("sq", size=(0.03, 0.02), edge_radius=0.002, material="elastic", mode="free", position=(0.0, 0.02),
                 angle=0.3, velocity=(0.3, 0.0), spin=2.0)
@@ -146,6 +146,8 @@ def _alone(backend):
                   species=(Species("media", RadiusDistribution.fixed(0.003), "elastic", count=0),), materials=(mat,),
                   effects=("gravity", "contact"), parts=(part,), initial=InitialState(settle_time=0.0),
                   duration=0.4, frame_dt=0.005)
+    if motion is not None:
+        scene = dataclasses.replace(scene, motion=motion)
     return drumsim.run(scene, backend=backend, progress=False)
 
 
@@ -161,6 +163,18 @@ def test_a_free_part_alone_in_a_drum_conserves_energy(backend, tol):
     e = r.total_energy
     assert np.max(np.abs(e - e[0])) < tol * ke.max()
     assert np.max(np.abs(r.dissipated_energy)) < tol * ke.max()
+
+
+@pytest.mark.parametrize("backend, tol", [("hertz", 2e-3), ("pymunk", 3e-2)])
+def test_the_chamber_work_on_a_free_part_is_its_energy_gain(backend, tol):
+    """e = 1, mu = 0 in a shaken drum: the chamber's work on the part is all the energy it gains
+    (nothing dissipated); pymunk's work is the momentum balance, the part a dynamic body in it."""
+    from drumsim.motion import Motion, Vibration
+
+    r = _alone(backend, Motion(vibrations=(Vibration((0.004, 0.004), 12.0),)))
+    assert np.ptp(r.chamber_work) > 0.05 * np.ptp(r.total_energy)  # the chamber does work
+    gain = r.total_energy - r.total_energy[0]
+    assert np.max(np.abs(r.chamber_work - gain)) < tol * np.max(np.abs(gain))
 
 
 def _incline(theta_deg, mu, backend, duration=0.15, size=0.02):

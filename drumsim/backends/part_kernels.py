@@ -316,6 +316,22 @@ def _corner_force(t, dt, body, tables, plog, normal, fric, h, idx, p, delta, nx,
 
 
 @_jit
+def _wall_hit(t, dt, pose, body, tables, plog, normal, fric, h, on, idx, p, delta, nx, ny, cx, cy, curv, surf_mat,
+              sid, diag):
+    """A contact of free part p with the chamber's surface ``sid`` at (cx, cy), normal (nx, ny) into
+    the part: the force on the part, the part row if new, the chamber's work and angular impulse."""
+    wvx, wvy = rigid_point_velocity(cx, cy, pose.ox, pose.oy, pose.vx, pose.vy, pose.om)
+    fx, fy, vn, vt, cell, s = _corner_force(t, dt, body, tables, plog, normal, fric, h, idx, p, delta, nx, ny, cx, cy,
+                                            wvx, wvy, effective_radius(body.krad[p], curv), body.m[p], surf_mat[sid],
+                                            PART_WALL, sid)
+    if on[idx] == 0:
+        on[idx] = 1
+        _row(plog, t, p, sid, PART_WALL, cell, s, -vn, abs(vt), body.m[p], cx, cy)
+    _push(body, p, fx, fy, cx, cy, 0.0)
+    _chamber(diag, pose, fx, fy, cx, cy, wvx, wvy, 0.0, dt)
+
+
+@_jit
 def part_wall_contacts(t, dt, pose, normal, fric, walls, parts, log):
     """Free parts against the chamber's surfaces (module docstring), forces into body.f, body.t,
     the chamber's work and angular impulse into log.diag."""
@@ -368,15 +384,8 @@ def part_wall_contacts(t, dt, pose, normal, fric, walls, parts, log):
                     continue
                 nx, ny = lab_from_body(nbx, nby, c_, s_)  # from the wall into the part
                 cx, cy = vx_ - contact_lever(rho, delta) * nx, vy_ - contact_lever(rho, delta) * ny
-                wvx, wvy = rigid_point_velocity(cx, cy, pose.ox, pose.oy, pose.vx, pose.vy, pose.om)
-                fx, fy, vn, vt, cell, s = _corner_force(
-                    t, dt, body, tables, plog, normal, fric, con.wh, idx, p, delta, nx, ny, cx, cy, wvx, wvy,
-                    effective_radius(body.krad[p], curv), body.m[p], surf_mat[sid], PART_WALL, sid)
-                if con.won[idx] == 0:
-                    con.won[idx] = 1
-                    _row(plog, t, p, sid, PART_WALL, cell, s, -vn, abs(vt), body.m[p], cx, cy)
-                _push(body, p, fx, fy, cx, cy, 0.0)
-                _chamber(log.diag, pose, fx, fy, cx, cy, wvx, wvy, 0.0, dt)
+                _wall_hit(t, dt, pose, body, tables, plog, normal, fric, con.wh, con.won, idx, p, delta, nx, ny,
+                          cx, cy, curv, surf_mat, sid, log.diag)
         # the ends of the chamber's segments (vertices of radius 0) against the outline
         for e in range(con.ends.shape[0]):
             idx = p * con.ends.shape[0] + e
@@ -392,17 +401,9 @@ def part_wall_contacts(t, dt, pose, normal, fric, walls, parts, log):
             ox_, oy_ = lab_from_body(nbx, nby, cp, sp)  # the part's outward normal
             nx, ny = -ox_, -oy_
             cx, cy = ex_ + 0.5 * delta * ox_, ey_ + 0.5 * delta * oy_
-            wvx, wvy = rigid_point_velocity(cx, cy, pose.ox, pose.oy, pose.vx, pose.vy, pose.om)
             # the wall's material is that of the first segment ending here (sid kept in column 2)
-            sid = np.int64(con.ends[e, 2])
-            fx, fy, vn, vt, cell, s = _corner_force(
-                t, dt, body, tables, plog, normal, fric, con.eh, idx, p, delta, nx, ny, cx, cy, wvx, wvy,
-                effective_radius(body.krad[p], curv), body.m[p], surf_mat[sid], PART_WALL, sid)
-            if con.eon[idx] == 0:
-                con.eon[idx] = 1
-                _row(plog, t, p, sid, PART_WALL, cell, s, -vn, abs(vt), body.m[p], cx, cy)
-            _push(body, p, fx, fy, cx, cy, 0.0)
-            _chamber(log.diag, pose, fx, fy, cx, cy, wvx, wvy, 0.0, dt)
+            _wall_hit(t, dt, pose, body, tables, plog, normal, fric, con.eh, con.eon, idx, p, delta, nx, ny,
+                      cx, cy, curv, surf_mat, np.int64(con.ends[e, 2]), log.diag)
 
 
 @_jit

@@ -25,6 +25,10 @@ sum over every wall contact of J . (wall velocity at the contact point). One ter
 pymunk applies a ball-ball impulse at a point on each ball's surface, an overlap apart, so the
 friction part of it has a couple (p_a - p_b) x J that the balance cannot tell from the chamber's;
 in a settled bed it is ~1e-6 of the chamber's (tests/test_pymunk_backend.py checks both sums).
+Free rigid parts are dynamic bodies too: their share of the balance is added by
+:func:`drumsim.backends.pymunk_parts.part_arbiters` (the same :func:`momentum_balance` over their
+rows); a fixed part is a kinematic body turning with the chamber, its impulses the chamber's
+(tests/test_parts.py: in a shaken drum the chamber's work on a free part is its energy gain).
 
 Order. pymunk returns arbiters in the order of a hash set keyed by addresses, which changes from
 run to run. Nothing here depends on it: sums run over balls, impact rows are sorted by the caller,

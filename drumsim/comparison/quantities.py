@@ -90,7 +90,7 @@ def _mean_radius(res: Result) -> float:
 
 
 def _has_part(scene) -> bool:
-    return bool(scene.chamber.obstacles)
+    return bool(scene.chamber.obstacles) or bool(scene.parts)
 
 
 CLASSES = tuple(CONTACT_CLASSES.values())  # 'ball-ball', 'ball-wall', 'ball-part'
