@@ -21,7 +21,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import platform
 import shlex
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -67,13 +70,21 @@ def main(argv=None) -> int:
             if f.exists():
                 r = drumsim.load_result(f)
             else:
-                t = time.process_time()
+                t, load0 = time.process_time(), os.getloadavg()[0]
                 r = drumsim.run(args.scene, backend=b, duration=args.duration, seed=seed, options=opt, progress=False)
                 r.meta["cpu_time"] = time.process_time() - t
+                r.meta["load"] = [load0, os.getloadavg()[0]]  # 1-min load average before and after the run
                 r.save(f)
             cpu[b] += r.meta.get("cpu_time", math.nan)
             results[b].append(r)
             print(f"{b} seed {seed}: {r.meta.get('cpu_time', math.nan):.0f} CPU s", file=sys.stderr)
+
+    loads = [x for rs in results.values() for r in rs for x in r.meta.get("load", [])]
+    try:
+        state = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=HERE, capture_output=True,
+                               text=True).stdout.strip() or "unknown"
+    except OSError:
+        state = "unknown"
 
     start = args.start
     intens = {b: [part_intensity(r, start) for r in rs] for b, rs in results.items()}
@@ -91,6 +102,9 @@ def main(argv=None) -> int:
              f"Made by `{command}`. {args.seeds} seeds per backend, window {start:g} s to {args.duration:g} s "
              f"({args.duration - start:g} s simulated per seed), hertz dt_fraction {args.hertz_dt_fraction:g}. "
              f"CPU time: hertz {cpu['hertz']:.0f} s, pymunk {cpu['pymunk']:.0f} s.", "",
+             f"Code: commit {state}. Machine: {platform.machine()}, {os.cpu_count()} cores, "
+             f"{platform.python_implementation()} {platform.python_version()}; 1-min load average during the runs "
+             + (f"{min(loads):.1f} to {max(loads):.1f}." if loads else "not recorded (runs taken from --runs)."), "",
              f"Part contacts are kept from {results['hertz'][0].part_contacts.min_speed:.3g} m/s "
              "(a tenth of sqrt(2 g r)); a percentile is decided only with at least "
              f"{MIN_TAIL_EVENTS} events beyond it on its nearer side. Bands: {BAND:.0%} of the hertz value "

@@ -248,7 +248,7 @@ class HertzBackend(Backend):
     # -- rigid parts (drumsim.parts; kernels in part_kernels) ---------------------------------
 
     _PART_STATE = ("px", "pv", "pth", "pw", "pf", "pt", "pvp", "pwp", "px_ref", "pc_n", "pc_i", "pc_h", "pc_on",
-                   "pw_h", "pw_on", "pe_h", "pe_on", "pp_h", "pp_on")
+                   "pw_h", "pw_on", "pw_side", "pe_h", "pe_on", "pp_h", "pp_on")
 
     def _init_parts(self, scene: Scene, geom) -> None:
         """Arrays of the rigid parts (:class:`drumsim.parts.SceneParts`), or none."""
@@ -272,6 +272,7 @@ class HertzBackend(Backend):
         maxv = int(max(o.n for o in sp.outlines))
         n_s = geom.n_surfaces
         self.pw_h, self.pw_on = np.zeros((P * maxv * n_s, h)), np.zeros(P * maxv * n_s, np.uint8)
+        self.pw_side = np.zeros(P * maxv * n_s, np.int8)
         ends: dict[tuple[float, float], int] = {}
         for k, (ax, ay, bx, by) in enumerate(geom.segments):
             for e in ((ax, ay), (bx, by)):
@@ -294,7 +295,8 @@ class HertzBackend(Backend):
                        sp.material, sp.place, sp.inner, sp.start, sp.rho, sp.stiffness_radius, sp.bound, self.pxt,
                        self.pvp, self.pwp, self.px_ref)
         tables = pk.Tables(sp.feature_start, sp.cell0, sp.ncell, sp.feature_s0, sp.feature_length)
-        con = pk.Contacts(self.pc_n, self.pc_i, self.pc_h, self.pc_on, self.pw_h, self.pw_on, self._ends, self.pe_h,
+        con = pk.Contacts(self.pc_n, self.pc_i, self.pc_h, self.pc_on, self.pw_h, self.pw_on, self.pw_side, self._ends,
+                          self.pe_h,
                           self.pe_on, self.pp_h, self.pp_on, self._pmaxv)
         log = pk.Log(self.pcells, self.prows, self.prows_n, self.geometry.n_surfaces, self.penergy)
         return pk.Parts(body, tables, con, log)

@@ -12,7 +12,10 @@ the part's velocity and spin in the relative velocity; forces are the one contac
   with the balls' Verlet list, or when a part has moved half the skin);
 * part-wall (free parts): each corner of a part (a disc of the edge radius about an inner vertex)
   against every surface of the chamber (flat sides inside their ends, the drum, round obstacles),
-  and each end of a chamber segment against the part's outline;
+  and each end of a chamber segment against the part's outline; a segment is two-sided (a lifter
+  plate) and a corner is pushed back to the side it was on when it came within the segment's ends
+  (a side decided by the part's centroid instead threw a plate's corner, met on a lifter bar's top
+  while its centroid was beside the bar, through the "far" side at 400 m/s);
 * part-part: each corner of one part against the other's outline (corner against corner once).
 
 Their stiffness: a ball's R* as at walls (face: r; rounded corner 1/(1/r + 1/rho); sharp corner r);
@@ -54,10 +57,11 @@ Body = namedtuple("Body", "x v th w f t m inertia free mat place inner start rho
 #: feature tables of all parts (drumsim.parts.SceneParts): fstart (P + 1,), cell0, ncell, fs0, flen
 Tables = namedtuple("Tables", "fstart cell0 ncell fs0 flen")
 #: contact lists and histories: ball candidates bn (P,), bi (P, K), bh (P K, H), bon (P, K);
-#: corner-surface wh (P maxv S, H), won; segment ends ``ends`` (E, 3): x, y [m, body frame] and the
+#: corner-surface wh (P maxv S, H), won, wside (the side of a segment the corner is on: +-1, 0 unknown);
+#: segment ends ``ends`` (E, 3): x, y [m, body frame] and the
 #: id of a segment ending there (its material), eh (P E, H),
 #: eon; corner-part ph (P P maxv, H), pon; ``maxv`` the most corners of a part
-Contacts = namedtuple("Contacts", "bn bi bh bon wh won ends eh eon ph pon maxv")
+Contacts = namedtuple("Contacts", "bn bi bh bon wh won wside ends eh eon ph pon maxv")
 #: cells (3, C, 2): per class and cell, normal impulse [N s] and sliding work [J]; rows (R, 11)
 #: (ROW_COLUMNS), n (1,) rows written; sid0: the surface id of part 0 in impact rows; energy (1,)
 #: [J] stored in part contacts at the last force evaluation
@@ -347,7 +351,6 @@ def part_wall_contacts(t, dt, pose, normal, fric, walls, parts, log):
         verts, rho = _outline(body, p)
         cp, sp = math.cos(body.th[p]), math.sin(body.th[p])
         X, Y = body.x[p, 0], body.x[p, 1]
-        gx, gy = body_from_lab(X, Y, c_, s_, pose.ox, pose.oy)  # centroid, body frame
         for k in range(verts.shape[0]):
             lx, ly = lab_from_body(verts[k, 0], verts[k, 1], cp, sp)
             vx_, vy_ = X + lx, Y + ly
@@ -361,10 +364,17 @@ def part_wall_contacts(t, dt, pose, normal, fric, walls, parts, log):
                     ll = ex * ex + ey * ey
                     u = ((bx - ax) * ex + (by - ay) * ey) / ll
                     if 0.0 < u < 1.0:  # an end is found by the end-point pass
+                        # segments are two-sided (a lifter plate): a corner keeps the side it was on
+                        # when it came within the segment's ends, so that one crossing the line (a
+                        # sharp corner does, by a step) is pushed back, never through
                         lnx, lny = -ey / math.sqrt(ll), ex / math.sqrt(ll)
-                        if (gx - ax) * lnx + (gy - ay) * lny < 0.0:  # the side the part is on
-                            lnx, lny = -lnx, -lny
-                        d, nbx, nby = (bx - ax) * lnx + (by - ay) * lny, lnx, lny
+                        d = (bx - ax) * lnx + (by - ay) * lny
+                        if con.wside[idx] == 0:
+                            con.wside[idx] = 1 if d >= 0.0 else -1
+                        side = con.wside[idx]
+                        d, nbx, nby = side * d, side * lnx, side * lny
+                    else:
+                        con.wside[idx] = 0
                 elif sid < ns + nc:
                     q = sid - ns
                     dx, dy = conc[q, 0] - bx, conc[q, 1] - by
