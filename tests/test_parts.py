@@ -210,6 +210,37 @@ def test_a_square_part_tips_over_beyond_its_tipping_angle():
 
 
 @pytest.mark.parametrize("backend", ["hertz", "pymunk"])
+def test_a_corner_landing_on_a_ledge_beside_the_centroid_stays_on_top(backend):
+    """A plate hangs beside a ledge (a two-sided segment) with one corner over its top and its
+    centroid below the ledge's line: the corner lands on the top and the plate slides off its end;
+    fixed walls do no work, so its energy never rises (hertz once took the side from the centroid:
+    the corner went through the ledge and the plate was thrown at metres a second)."""
+    mat = _material("m", e=0.5, mu=0.3, youngs=1e8)
+    th = math.pi / 6
+    u, n = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+    size = (0.03, 0.004)
+    corner = np.array([0.0015, 0.0015])  # over the ledge, 1.5 mm above it
+    centre = corner - size[0] / 2 * u + size[1] / 2 * n  # (-0.0125, -0.0043): below the ledge's line
+    part = Part("plate", size=size, edge_radius=0.0005, material="m", mode="free", position=tuple(centre), angle=th)
+    ledge = FlatWall((0.0, 0.0), (0.02, 0.0))
+    scene = dataclasses.replace(_open_scene([part], walls=[ledge], effects=("gravity", "contact", "friction"),
+                                            mat=mat), duration=0.08, frame_dt=0.002)
+    r = drumsim.run(scene, backend=backend, progress=False)
+    assert len(r.part_contacts.of_kind("part-wall")) >= 1  # the corner does land on the ledge
+    scale = r.part_record.masses[0] * 9.80665 * size[0]  # m g L [J]
+    e = r.part_record.energies()  # kinetic + potential: from rest, clear of the ledge, it can only fall
+    assert np.max(e - e[0]) < 1e-2 * scale  # no work from fixed walls; 1 %: the soft contact's integration
+    a = r.part_record.angles[:, 0]
+    ua, na = np.stack([np.cos(a), np.sin(a)], 1), np.stack([-np.sin(a), np.cos(a)], 1)
+    c = r.part_record.positions[:, 0] + size[0] / 2 * ua - size[1] / 2 * na  # the nominal corner
+    over = (c[:, 0] > 0.0) & (c[:, 0] < 0.02)
+    assert over.sum() >= 10  # it slides along the top for ~30 ms (both backends) before falling off its end
+    # over the ledge the corner stays on top: a rounded corner resting there puts the nominal one
+    # at most (sqrt 2 - 1) rho below the line
+    assert c[over, 1].min() > -0.0005
+
+
+@pytest.mark.parametrize("backend", ["hertz", "pymunk"])
 def test_sliding_work_is_normal_force_times_slip_times_time(backend):
     """A frictionless ball pressed on a fixed part's face by its weight slides at constant v:
     the recorded sum F_n |v_t| dt is m g v T (the normal impulse over T is m g T, less the change
