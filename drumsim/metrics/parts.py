@@ -79,6 +79,8 @@ def part_intensity(result: Result | Analysis, start: float | None = None) -> dic
     an = analysis(result)
     res = an.result
     rec, rows = res.part_record, res.part_contacts
+    if rec is None and rows is None and not an.scene.parts:
+        return {}  # no rigid part in the scene: nothing to measure
     if rec is None or rows is None:
         raise DrumsimError("part_intensity: the run kept no part record (a scene with parts and a PartRecorder, "
                            "the default for such scenes)")
@@ -154,6 +156,8 @@ def part_impact_classes(result: Result | Analysis, start: float | None = None,
     run kept): counts, rates, and the p50 / p90 / p99 of their impact energy with the events behind."""
     an = analysis(result)
     rows = an.result.part_contacts
+    if rows is None and not an.scene.parts:
+        return {}  # no rigid part in the scene: no part contacts to class
     if rows is None:
         raise DrumsimError("part_impact_classes: the run kept no part contacts")
     if min_speed is not None and min_speed < rows.min_speed:
