@@ -51,7 +51,7 @@ from drumsim.fields import Drag, Electrostatics, FLUIDS, Magnetics  # noqa: E402
 from drumsim.initial import initial_balls  # noqa: E402
 
 #: the kernel arguments that are an effect's data or None (hertz_kernels' docstring)
-OPTIONAL = ("fric", "mur", "rec", "lub", "drag", "elec", "magn", "clock")
+OPTIONAL = ("fric", "mur", "rec", "parts", "lub", "drag", "elec", "magn", "clock")
 #: the functions a step runs (hertz_kernels.run_steps and what it calls)
 STEP = ("run_steps", "compute_forces", "body_forces", "ball_contacts", "wall_contacts", "contact_force",
         "to_accelerations", "kick_drift", "kick", "drift_trial", "_start", "_lap", "pose_at", "rebuild",

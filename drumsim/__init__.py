@@ -20,9 +20,9 @@ from .errors import (BackendError, BudgetError, DrumsimError, HealthError, Recor
 from .health import HealthLimits
 from .materials import PRESETS, Material, PairOverride
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
-from .result import ImpactHistogram, Impacts, PartTallies, Result, load_result
-from .recorders import FrameRecorder, ImpactRecorder, PartTally
-from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, RadiusDistribution, Scene,
+from .result import ImpactHistogram, Impacts, PartContacts, PartRecord, PartTallies, Result, load_result
+from .recorders import FrameRecorder, ImpactRecorder, PartRecorder, PartTally
+from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, Part, RadiusDistribution, Scene,
                     Species, bed_fill_fraction)
 from .scene_io import bundled_scenes, load_scene
 from .run import run
@@ -33,7 +33,8 @@ from .backends import BACKENDS, available_backends, get_backend
 __all__ = [
     "run", "plan", "Plan", "initial_balls", "InitialBalls", "load_scene", "bundled_scenes", "load_result",
     "Result", "Impacts", "ImpactHistogram", "PartTallies", "FrameRecorder", "ImpactRecorder", "PartTally",
-    "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "FlatWall", "Ball",
+    "PartRecorder", "PartRecord", "PartContacts",
+    "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "Part", "FlatWall", "Ball",
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
     "Revolution", "bed_fill_fraction",
     "BACKENDS", "available_backends", "get_backend",

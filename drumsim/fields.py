@@ -294,6 +294,12 @@ def check_scene(scene) -> None:
                          "or name, density and viscosity)")
     if scene.drag.lubrication and scene.fluid is not None and scene.fluid.viscosity == 0 and "drag" in effects:
         raise SceneError(f"drag: lubrication needs a viscous fluid (fluid '{scene.fluid.name}' has viscosity 0)")
+    acting = sorted(effects & {"drag", "electrostatic", "magnetic"})
+    free = [p.name for p in scene.parts if p.mode == "free"]
+    if acting and free:
+        raise SceneError(f"effects: {', '.join(acting)} act on the balls only, not on rigid parts; the free "
+                         f"part(s) {', '.join(free)} would move as if they were absent (make them fixed, or "
+                         "leave these effects out)")
     el = scene.electrostatic
     if "electrostatic" in effects and el is None:
         raise SceneError("effects: 'electrostatic' needs an [electrostatic] table (charges per species, "

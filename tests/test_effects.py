@@ -137,3 +137,10 @@ def test_the_health_monitor_counts_the_effects_work():
     blind.check(frame(0.0, 0.0, math.nan))
     with pytest.raises(HealthError, match="made from nothing"):  # without it: 20 % of the scale from nothing
         blind.check(frame(0.1, speed, math.nan))
+
+
+def test_free_rigid_parts_with_a_field_effect_are_refused():
+    """The fluid and the fields act on the balls only: a free part would move as if they were absent."""
+    scene = drumsim.load_scene("free_parts")
+    with pytest.raises(drumsim.SceneError, match="act on the balls only, not on rigid parts"):
+        dataclasses.replace(scene, effects=(*scene.effects, "drag"), fluid=Fluid("water", 998.0, 1.0e-3))

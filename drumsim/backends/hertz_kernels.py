@@ -55,6 +55,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from . import part_kernels as _parts
 from .compiled import jit as _jit
 from .compiled import jit_inline as _jit_inline
 from .compiled import (
@@ -559,11 +560,12 @@ def to_accelerations(b):
 
 
 @_jit
-def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, lub, drag, elec, magn,
-                   clock, timed):
+def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, parts, lub, drag, elec,
+                   magn, clock, timed):
     """Accelerations at time t into b.acc (N, 2) and b.alpha (N,): the force terms in turn, each
-    compiled out when its argument is None (``normal`` None: no contacts). With ``clock`` and
-    ``timed``, each term's CPU time is added to its slot."""
+    compiled out when its argument is None (``normal`` None: no contacts); rigid parts' (``parts``
+    None: none) into theirs (:mod:`.part_kernels`). With ``clock`` and ``timed``, each term's CPU
+    time is added to its slot."""
     t0 = _start(clock, timed)
     body_forces(b, gx, gy)
     t0 = _lap(clock, timed, T_GRAVITY, t0)
@@ -579,6 +581,8 @@ def compute_forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, pairs, walls
     if normal is not None:
         ball_contacts(t, dt, b, v, w, normal, fric, mur, pairs, log, rec, lub)
         wall_contacts(t, dt, b, v, w, pose, normal, fric, mur, walls, log, rec, lub)
+        if parts is not None:
+            _parts.forces(t, dt, b, v, w, pose, gx, gy, normal, fric, mur, walls, parts, log)
         t0 = _lap(clock, timed, T_CONTACT, t0)
     to_accelerations(b)
     if drag is not None:
@@ -656,8 +660,8 @@ def kick(b, dt):
 
 
 @_jit
-def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch, lub, drag, elec,
-              magn, clock):
+def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch, parts, lub, drag,
+              elec, magn, clock):
     """Up to ``n_steps`` velocity-Verlet steps; step k ends at time ``path.t[k]`` with the
     chamber at that row of ``path`` (the caller computes the times from a global step count, so
     that how steps are split into calls never changes them).
@@ -681,8 +685,14 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
         if normal is not None:
             # 1. neighbour upkeep
             body_positions(scratch.xt, pose, nbr.xb)
-            if needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2):
+            rebuilt = needs_rebuild(scratch.xt, nbr.x_ref, nbr.xb, nbr.xb_ref, limit2)
+            if rebuilt:
                 status = rebuild(scratch.xt, b.r, nbr, pairs, walls, log.counters)
+                if status != DONE:
+                    return k, status
+            if parts is not None:
+                status = _parts.upkeep(scratch.xt, b.r, nbr.skin, pose, dt, parts, rebuilt, log.imp_n,
+                                       log.imp.shape[0], pairs.start[n] + room)
                 if status != DONE:
                     return k, status
             if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
@@ -692,10 +702,12 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
                     return k, CONTACTS_FULL
         # 2. half kick, drift
         kick_drift(b, dt, scratch)
+        if parts is not None:
+            _parts.kick_drift(parts.body, dt, pose)
         # 3. forces at the new time
         first_row = log.imp_n[0]
         compute_forces(path.t[k], dt, b, scratch.vp, scratch.wp, pose, gx, gy, normal, fric, mur,
-                       pairs, walls, log, rec, lub, drag, elec, magn, clock, timed)
+                       pairs, walls, log, rec, parts, lub, drag, elec, magn, clock, timed)
         if elec is not None:
             if elec.charging:
                 t0 = _start(clock, timed)
@@ -703,6 +715,8 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
                 _lap(clock, timed, T_ELECTRIC, t0)
         # 4. half kick
         kick(b, dt)
+        if parts is not None:
+            _parts.kick(parts.body, dt)
         _lap(clock, timed, T_STEP, t_step)
         if clock is not None:
             if timed:
