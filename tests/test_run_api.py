@@ -177,7 +177,8 @@ def flight() -> Scene:
 
 LOAD = {"torque_rate": 3.0, "power_rate": 5.0}
 ARRAYS = [f.name for f in dataclasses.fields(Result)
-          if f.name not in ("impacts", "impact_histogram", "parts", "contact_forces", "meta")]
+          if f.name not in ("impacts", "impact_histogram", "parts", "contact_forces", "part_record", "part_contacts",
+                            "meta")]  # the records (result._RECORDS), not arrays
 
 
 def run_fake(scene=None, **kw):
