@@ -15,12 +15,14 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .errors import BackendError, DrumsimError, RecorderError, SceneError, TimeStepError
+from .errors import (BackendError, BudgetError, DrumsimError, HealthError, RecorderError, ResultFileError, RunError,
+                     SceneError, TimeStepError)
+from .health import HealthLimits
 from .materials import PRESETS, Material, PairOverride
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
-from .result import ImpactHistogram, Impacts, PartTallies, Result, load_result
-from .recorders import FrameRecorder, ImpactRecorder, PartTally
-from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, RadiusDistribution, Scene,
+from .result import ImpactHistogram, Impacts, PartContacts, PartRecord, PartTallies, Result, load_result
+from .recorders import FrameRecorder, ImpactRecorder, PartRecorder, PartTally
+from .scene import (Ball, Chamber, FlatWall, InitialState, Lifter, Obstacle, Part, RadiusDistribution, Scene,
                     Species, bed_fill_fraction)
 from .scene_io import bundled_scenes, load_scene
 from .run import run
@@ -31,12 +33,14 @@ from .backends import BACKENDS, available_backends, get_backend
 __all__ = [
     "run", "plan", "Plan", "initial_balls", "InitialBalls", "load_scene", "bundled_scenes", "load_result",
     "Result", "Impacts", "ImpactHistogram", "PartTallies", "FrameRecorder", "ImpactRecorder", "PartTally",
-    "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "FlatWall", "Ball",
+    "PartRecorder", "PartRecord", "PartContacts",
+    "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "Part", "FlatWall", "Ball",
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
     "Revolution", "bed_fill_fraction",
     "BACKENDS", "available_backends", "get_backend",
-    "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError",
-    "export_gif", "export_side_by_side_gif", "compare",
+    "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError", "RunError", "BudgetError",
+    "ResultFileError", "HealthError", "HealthLimits",
+    "export_gif", "export_side_by_side_gif", "render_frame", "compare", "sweep", "load_sweep",
 ]
 
 #: Public names served from modules that are imported on first use (they pull in Pillow,
@@ -44,7 +48,10 @@ __all__ = [
 _LAZY = {
     "export_gif": ".render",
     "export_side_by_side_gif": ".render",
+    "render_frame": ".render",
     "compare": ".comparison",  # not "compare.py": importing it would shadow the function
+    "sweep": ".sweeps",  # not "sweep.py", likewise
+    "load_sweep": ".sweeps",
 }
 
 

@@ -24,7 +24,7 @@ The scalar functions are plain Python; the Hertz backend compiles the same funct
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -85,6 +85,9 @@ class ChamberGeometry:
     surface_class: np.ndarray  # (S + C + K,) int: WALL or PART
     closed: bool  # True if the wall encloses the balls (circle or polygon)
     polygon: np.ndarray  # (V, 2) [m] vertices of a polygonal wall, empty otherwise
+    #: (B, 4, 2) [m] corners of the solid lifter bars (width > 0), counter-clockwise; a ball
+    #: centre inside one is inside solid material, not in the chamber
+    bars: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
 
     @property
     def n_surfaces(self) -> int:
@@ -113,7 +116,44 @@ class ChamberGeometry:
             ok &= np.all(cross > 0.0, axis=1)  # counter-clockwise polygon
         for c in self.convex:
             ok &= np.hypot(points[:, 0] - c[0], points[:, 1] - c[1]) > c[2]
+        for bar in self.bars:
+            w = np.roll(bar, -1, axis=0)
+            cross = (w[:, 0] - bar[:, 0])[None, :] * (points[:, 1:2] - bar[None, :, 1]) - \
+                    (w[:, 1] - bar[:, 1])[None, :] * (points[:, 0:1] - bar[None, :, 0])
+            ok &= ~np.all(cross > 0.0, axis=1)
         return ok
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance [m] from each body-frame point (N, 2) to its nearest surface, and that
+        surface's id: ((N,), (N,) int; inf and -1 if the chamber has no surface). :meth:`clearance`
+        for many points, the same formulas (to the last bit), in blocks of bounded memory."""
+        p = np.atleast_2d(np.asarray(points, float))
+        n_s = self.n_surfaces
+        if n_s == 0:
+            return np.full(len(p), math.inf), np.full(len(p), -1, np.int64)
+        block = max(1, 4_000_000 // n_s)
+        if len(p) > block:
+            parts = [self.nearest(p[k:k + block]) for k in range(0, len(p), block)]
+            return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
+        cols = []
+        px, py = p[:, 0:1], p[:, 1:2]
+        if len(self.segments):
+            ax, ay, bx, by = (self.segments[None, :, k] for k in range(4))
+            ex, ey = bx - ax, by - ay
+            s = np.clip(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+            dx, dy = px - (ax + s * ex), py - (ay + s * ey)
+            cols.append(np.sqrt(dx * dx + dy * dy))
+        if len(self.concave):
+            cx, cy, rw = (self.concave[None, :, k] for k in range(3))
+            dx, dy = cx - px, cy - py
+            cols.append(rw - np.sqrt(dx * dx + dy * dy))
+        if len(self.convex):
+            cx, cy, ro = (self.convex[None, :, k] for k in range(3))
+            dx, dy = px - cx, py - cy
+            cols.append(np.sqrt(dx * dx + dy * dy) - ro)
+        d = np.concatenate(cols, axis=1)
+        k = np.argmin(d, axis=1)
+        return d[np.arange(len(p)), k], k.astype(np.int64)
 
     def clearance(self, x: float, y: float) -> float:
         """Smallest signed distance [m] from body-frame point (x, y) to any surface."""
@@ -156,7 +196,17 @@ def _wall_point(chamber: Chamber, angle: float) -> np.ndarray:
 
 def lifter_segments(chamber: Chamber) -> list[np.ndarray]:
     """Each lifter as segments (ax, ay, bx, by): a plate, or a bar's two sides and top."""
-    out = []
+    return _lifters(chamber)[0]
+
+
+def lifter_bars(chamber: Chamber) -> np.ndarray:
+    """(B, 4, 2) [m] corners of each lifter bar of width > 0, counter-clockwise, from its base
+    (pushed out to the wall: the bar is solid down to it) to its top."""
+    return _lifters(chamber)[1]
+
+
+def _lifters(chamber: Chamber) -> tuple[list[np.ndarray], np.ndarray]:
+    out, bars = [], []
     for lifter in chamber.lifters:
         for k in range(int(lifter.count)):
             a = lifter.angle + 2 * math.pi * k / lifter.count
@@ -171,7 +221,15 @@ def lifter_segments(chamber: Chamber) -> list[np.ndarray]:
                 b0, b1 = base + h + 0.02 * lifter.height * u, base - h + 0.02 * lifter.height * u
                 t0, t1 = base + h - lifter.height * u, base - h - lifter.height * u
                 out += [np.concatenate([b0, t0]), np.concatenate([t0, t1]), np.concatenate([t1, b1])]
-    return out
+                # the solid: from behind the wall (a polygon side may lie outside the circle
+                # through the base point) to the top; counter-clockwise
+                back = 0.1 * lifter.height * u
+                corners = np.array([t0, t1, base - h + back, base + h + back])
+                c = corners - corners.mean(axis=0)
+                if np.sum(c[:, 0] * np.roll(c[:, 1], -1) - np.roll(c[:, 0], -1) * c[:, 1]) < 0:
+                    corners = corners[::-1]
+                bars.append(corners)
+    return out, np.array(bars, dtype=float).reshape(-1, 4, 2)
 
 
 def chamber_geometry(chamber: Chamber, material_index: dict[str, int]) -> ChamberGeometry:
@@ -204,7 +262,80 @@ def chamber_geometry(chamber: Chamber, material_index: dict[str, int]) -> Chambe
         surface_class=surface_class,
         closed=chamber.shape != "open",
         polygon=polygon,
+        bars=lifter_bars(chamber),
     )
+
+
+# --- rigid parts: rounded convex polygons in the part's own frame (drumsim.parts builds them) ------
+
+
+def rounded_polygon_distance(px: float, py: float, verts: np.ndarray, rho: float):
+    """Where the point (px, py) [m] (part frame) is against a part's outline: the rounded convex
+    polygon made of the inner polygon ``verts`` (n, 2) [m] (counter-clockwise; n = 1 for a round
+    part) grown by the edge radius ``rho`` [m] (the Minkowski sum with a disc; rho 0: sharp).
+
+    Returns (d, nx, ny, curvature, feature, frac): the signed distance [m] (negative inside), the
+    outward unit normal at the nearest outline point, its curvature [1/m] for Hertz (a face 0, a
+    rounded corner 1/rho, a sharp corner 0 as every vertex, see the module docstring), and which
+    feature it is on: face k (0 <= k < n, from verts[k] to verts[k+1]) at fraction ``frac`` of its
+    length, or corner n + k (at verts[k]) at fraction ``frac`` of the turn of its normal, from face
+    k-1's normal to face k's. A round part is corner 1, ``frac`` its polar angle / 2 pi."""
+    n = verts.shape[0]
+    if n == 1:
+        dx, dy = px - verts[0, 0], py - verts[0, 1]
+        r = math.sqrt(dx * dx + dy * dy)
+        nx, ny = (dx / r, dy / r) if r > 0.0 else (0.0, 1.0)
+        frac = math.atan2(ny, nx) / (2.0 * math.pi)
+        if frac < 0.0:
+            frac += 1.0
+        return r - rho, nx, ny, 1.0 / rho, 1, frac
+    best, kb, sb = math.inf, 0, 0.0
+    inside = True
+    for k in range(n):
+        ax, ay = verts[k, 0], verts[k, 1]
+        k1 = k + 1 if k + 1 < n else 0
+        ex, ey = verts[k1, 0] - ax, verts[k1, 1] - ay
+        s = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+        s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+        dx, dy = px - (ax + s * ex), py - (ay + s * ey)
+        d2 = dx * dx + dy * dy
+        if d2 < best:
+            best, kb, sb = d2, k, s
+        if ex * (py - ay) - ey * (px - ax) < 0.0:
+            inside = False
+    k1 = kb + 1 if kb + 1 < n else 0
+    ex, ey = verts[k1, 0] - verts[kb, 0], verts[k1, 1] - verts[kb, 1]
+    length = math.sqrt(ex * ex + ey * ey)
+    fx, fy = ey / length, -ex / length  # outward normal of face kb
+    dist = math.sqrt(best)
+    if inside or dist == 0.0:
+        return -dist - rho, fx, fy, 0.0, kb, sb
+    nx, ny = (px - verts[kb, 0] - sb * ex) / dist, (py - verts[kb, 1] - sb * ey) / dist
+    if 0.0 < sb < 1.0:
+        return dist - rho, nx, ny, 0.0, kb, sb
+    c = kb if sb == 0.0 else k1  # the corner
+    cp = c - 1 if c > 0 else n - 1
+    c1 = c + 1 if c + 1 < n else 0
+    # normals of the faces before (cp) and after (c) the corner
+    ax, ay = verts[c, 0] - verts[cp, 0], verts[c, 1] - verts[cp, 1]
+    la = math.sqrt(ax * ax + ay * ay)
+    bx, by = verts[c1, 0] - verts[c, 0], verts[c1, 1] - verts[c, 1]
+    lb = math.sqrt(bx * bx + by * by)
+    pax, pay, pbx, pby = ay / la, -ax / la, by / lb, -bx / lb
+    turn = math.atan2(pax * pby - pay * pbx, pax * pbx + pay * pby)
+    got = math.atan2(pax * ny - pay * nx, pax * nx + pay * ny)
+    frac = min(max(got / turn, 0.0), 1.0) if turn > 0.0 else 0.0
+    return dist - rho, nx, ny, (1.0 / rho if rho > 0.0 else 0.0), n + c, frac
+
+
+def perimeter_cell(feature: int, frac: float, cell0: np.ndarray, ncell: np.ndarray, s0: np.ndarray,
+                   length: np.ndarray):
+    """(cell index, arc length s [m] from the start of face 0) of the outline point on ``feature``
+    at ``frac`` (:func:`rounded_polygon_distance`), from one part's feature tables (2n,): first
+    cell, cells, start s [m] and length [m] of each feature (:meth:`drumsim.parts.PartOutline.cells`)."""
+    m = ncell[feature]
+    q = int(frac * m)
+    return cell0[feature] + (q if q < m else m - 1), s0[feature] + frac * length[feature]
 
 
 # --- kinematics of one point, scalar (the kernels compile these; backends/compiled.py) ----------

@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable
@@ -22,7 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .effects.contact import effective_mass
-from .errors import DrumsimError
+from .errors import DrumsimError, ResultFileError
 from .geometry import CONTACT_CLASSES
 
 #: The per-ball frame fields a run can record (name -> shape of one ball's value).
@@ -135,7 +137,9 @@ class ContactForces:
 def reference_impact_speed(radii: np.ndarray, gravity) -> float:
     """sqrt(2 g r) [m/s], r the mean radius (N,) [m], g = |gravity| (2,) [m/s^2]: the speed of a ball
     dropped through its own radius. Contacts that begin slower are the chatter of resting and
-    sliding neighbours, not collisions; a run keeps impact rows above it by default."""
+    sliding neighbours, not collisions; a run keeps impact rows above it by default (inf without balls)."""
+    if not len(radii):
+        return math.inf
     return math.sqrt(2 * float(np.linalg.norm(gravity)) * float(np.mean(radii)))
 
 
@@ -231,6 +235,110 @@ class PartTallies:
         return out
 
 
+#: Classes of part contacts (:class:`PartContacts`, ``PartRecord`` cells).
+PART_CLASSES = {0: "media-part", 1: "part-part", 2: "part-wall"}
+_PART_ROWS = ("time", "part", "other", "kind", "cell", "s", "normal_speed", "tangential_speed", "effective_mass",
+              "position")
+
+
+@dataclass(repr=False)
+class PartContacts:
+    """Contacts with rigid parts as they begin, one row per part touched, M rows (a part-part contact
+    is a row for each part: count those with ``part < other`` for the contacts themselves); every
+    contact begun at least ``min_speed`` fast (a low threshold: the tail that finishes is resolved)."""
+
+    time: np.ndarray  # (M,) [s]
+    part: np.ndarray  # (M,) int, index into Scene.parts
+    other: np.ndarray  # (M,) int: ball (media-part), part (part-part) or surface id (part-wall)
+    kind: np.ndarray  # (M,) int, PART_CLASSES
+    cell: np.ndarray  # (M,) int, perimeter cell of ``part`` (PartRecord.cell_*)
+    s: np.ndarray  # (M,) [m], arc length along the part's perimeter from the start of face 0
+    normal_speed: np.ndarray  # (M,) [m/s], closing speed along the normal at first touch
+    tangential_speed: np.ndarray  # (M,) [m/s], |slip speed| at first touch
+    effective_mass: np.ndarray  # (M,) [kg], m1 m2 / (m1 + m2), a fixed part or wall infinite
+    position: np.ndarray  # (M, 2) [m], lab-frame contact point
+    min_speed: float = 0.0  # [m/s]
+
+    @classmethod
+    def empty(cls, min_speed: float = 0.0) -> "PartContacts":
+        z, zi = np.zeros(0), np.zeros(0, np.int64)
+        return cls(z, zi, zi.copy(), zi.copy(), zi.copy(), z.copy(), z.copy(), z.copy(), z.copy(), np.zeros((0, 2)),
+                   min_speed)
+
+    @classmethod
+    def from_rows(cls, rows: np.ndarray) -> "PartContacts":
+        """From (M, 11) rows of drumsim.backends.part_kernels.ROW_COLUMNS (both backends write them)."""
+        i = rows[:, 1:5].astype(np.int64)
+        return cls(rows[:, 0].copy(), i[:, 0], i[:, 1], i[:, 2], i[:, 3], rows[:, 5].copy(), rows[:, 6].copy(),
+                   rows[:, 7].copy(), rows[:, 8].copy(), rows[:, 9:11].copy())
+
+    @classmethod
+    def concatenate(cls, parts: list["PartContacts"]) -> "PartContacts":
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in _PART_ROWS),
+                   min_speed=max(p.min_speed for p in parts))
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def __repr__(self) -> str:
+        return f"<PartContacts: {len(self)} rows (>= {self.min_speed:.4g} m/s)>"
+
+    def select(self, keep: np.ndarray) -> "PartContacts":
+        return PartContacts(*(getattr(self, name)[keep] for name in _PART_ROWS), min_speed=self.min_speed)
+
+    def of_kind(self, name: str) -> "PartContacts":
+        """Rows of one class ('media-part', 'part-part', 'part-wall')."""
+        return self.select(self.kind == {v: k for k, v in PART_CLASSES.items()}[name])
+
+    @property
+    def energies(self) -> np.ndarray:
+        """(M,) [J] normal impact energy 1/2 m* v_n^2."""
+        return 0.5 * self.effective_mass * self.normal_speed ** 2
+
+    @property
+    def total_energies(self) -> np.ndarray:
+        """(M,) [J] 1/2 m* (v_n^2 + v_t^2): the normal energy and that of the slip at first touch."""
+        return 0.5 * self.effective_mass * (self.normal_speed ** 2 + self.tangential_speed ** 2)
+
+
+@dataclass(repr=False)
+class PartRecord:
+    """What a run kept of its rigid parts (P parts, F frames, C perimeter cells of all parts): their
+    motion, and per frame interval (t_{k-1}, t_k] the normal impulse and sliding work sum F_n |v_t| dt
+    the contacts of each class (PART_CLASSES) gave each cell of their perimeters."""
+
+    names: tuple[str, ...]  # (P,)
+    free: np.ndarray  # (P,) bool
+    masses: np.ndarray  # (P,) [kg]
+    inertias: np.ndarray  # (P,) [kg m^2]
+    positions: np.ndarray  # (F, P, 2) [m], centroids, lab frame
+    angles: np.ndarray  # (F, P) [rad]
+    velocities: np.ndarray  # (F, P, 2) [m/s]
+    spins: np.ndarray  # (F, P) [rad/s]
+    impulse: np.ndarray  # (F, 3, C) [N s]
+    sliding_work: np.ndarray  # (F, 3, C) [J]
+    cell_part: np.ndarray  # (C,) int
+    cell_kind: np.ndarray  # (C,) int: 0 face, 1 edge (drumsim.parts.FACE, EDGE)
+    cell_s0: np.ndarray  # (C,) [m], start along its part's perimeter
+    cell_length: np.ndarray  # (C,) [m], 0 for a sharp corner
+    gravity: np.ndarray  # (2,) [m/s^2] acting on the parts (zero without the 'gravity' effect)
+
+    def __repr__(self) -> str:
+        return f"<PartRecord: {', '.join(self.names)}; {len(self.positions)} frames, {len(self.cell_part)} cells>"
+
+    def energies(self) -> np.ndarray:
+        """(F,) [J] kinetic (translational + rotational) + gravitational potential energy of the free
+        parts (a fixed part is the chamber's), potential 0 at the chamber centre's height."""
+        m = np.where(self.free, self.masses, 0.0)
+        i = np.where(self.free, self.inertias, 0.0)
+        g = np.asarray(self.gravity, float)
+        return (0.5 * np.einsum("p,fpk,fpk->f", m, self.velocities, self.velocities)
+                + 0.5 * np.einsum("p,fp,fp->f", i, self.spins, self.spins)
+                - np.einsum("p,fpk,k->f", m, self.positions, g))
+
+
 def ball_energies(masses: np.ndarray, inertias: np.ndarray, gravity: np.ndarray | None,
                   positions: np.ndarray | None, velocities: np.ndarray | None, spins: np.ndarray | None
                   ) -> tuple[Any, Any, Any]:
@@ -281,7 +389,7 @@ class Result:
     potential_energy: np.ndarray  # (F,) [J], gravity, 0 at the chamber centre's height at rest
     elastic_energy: np.ndarray  # (F,) [J], stored in contacts; NaN if the backend provides none
     chamber_work: np.ndarray  # (F,) [J], cumulative work done by the chamber on the balls
-    dissipated_energy: np.ndarray  # (F,) [J], cumulative: chamber_work - change of total energy
+    dissipated_energy: np.ndarray  # (F,) [J], cumulative: chamber_work + effect_work - change of total energy
     chamber_torque: np.ndarray  # (F,) [N m], torque of the balls on the chamber about its centre,
     #                              mean over the interval before each frame (0 at frame 0)
     impacts: Impacts = field(default_factory=Impacts.empty)
@@ -289,6 +397,11 @@ class Result:
     parts: PartTallies | None = None  # per-part tallies (None: not recorded, or no parts)
     meta: dict[str, Any] = field(default_factory=dict)
     contact_forces: ContactForces | None = None  # with the hertz option record_contact_forces
+    #: (F,) [J], cumulative work of the fluid and the fields (drag, electrostatic, magnetic) on the
+    #: balls; NaN without those effects (None: a result saved before it existed)
+    effect_work: np.ndarray | None = None
+    part_record: PartRecord | None = None  # rigid parts: motion, impulse and sliding work per cell
+    part_contacts: PartContacts | None = None  # rigid parts: every contact begun above a low speed
 
     @classmethod
     def from_trajectory(
@@ -298,7 +411,7 @@ class Result:
         chamber_work=None, chamber_angular_impulse=None, chamber_torque=None,
         kinetic_energy_translational=None, kinetic_energy_rotational=None, potential_energy=None,
         dissipated_energy=None, impacts=None, impact_histogram=None, parts=None, meta=None,
-        contact_forces=None,
+        contact_forces=None, effect_work=None, part_record=None, part_contacts=None,
     ) -> "Result":
         """A Result from arrays: a run's records, a test's construction, another code's dump.
 
@@ -312,7 +425,10 @@ class Result:
         * the chamber's pose and velocities: from ``scene.motion`` at ``times``, else NaN;
         * energies (F,) [J]: kinetic and potential from the frames (:func:`ball_energies`; gravity
           ``gravity`` (2,) [m/s^2], else the scene's if it has the 'gravity' effect, else none);
-          elastic NaN; chamber work NaN; dissipated = work - change of :func:`mechanical_energy`;
+          elastic NaN; chamber work NaN; effect work (F,) [J] (of drag, electrostatic, magnetic forces)
+          NaN; dissipated = chamber work + effect work (where given) - change of
+          :func:`mechanical_energy` (with the free parts' energy of ``part_record``): the energy lost
+          in contacts (with drag, the fluid's share of the losses is in the effect work, negative);
         * chamber torque (F,) [N m]: the mean over each frame interval of the cumulative
           ``chamber_angular_impulse`` (F,) [N m s] (0 at frame 0), else NaN;
         * impacts: none recorded (``Impacts.empty(min_speed=inf)``); the impact histogram is
@@ -366,10 +482,12 @@ class Result:
             potential_energy = pe if potential_energy is None else potential_energy
         ke_t, ke_r, pe = (series(a) for a in (kinetic_energy_translational, kinetic_energy_rotational,
                                              potential_energy))
-        elastic, work = series(elastic_energy), series(chamber_work)
+        elastic, work, fields_work = series(elastic_energy), series(chamber_work), series(effect_work)
         if dissipated_energy is None:
             total = mechanical_energy(ke_t, ke_r, pe, elastic)
-            dissipated_energy = work - (total - (total[0] if f else 0.0))
+            if part_record is not None:
+                total = total + part_record.energies()
+            dissipated_energy = work + np.where(np.isnan(fields_work), 0.0, fields_work) - (total - (total[0] if f else 0.0))
         if chamber_torque is None:
             chamber_torque = np.full(f, math.nan)
             if chamber_angular_impulse is not None:
@@ -386,7 +504,8 @@ class Result:
                    kinetic_energy_rotational=ke_r, potential_energy=pe, elastic_energy=elastic,
                    chamber_work=work, dissipated_energy=series(dissipated_energy),
                    chamber_torque=series(chamber_torque), impacts=impacts, impact_histogram=impact_histogram,
-                   parts=parts, meta=meta, contact_forces=contact_forces)
+                   parts=parts, meta=meta, contact_forces=contact_forces, effect_work=fields_work,
+                   part_record=part_record, part_contacts=part_contacts)
 
     @property
     def n_frames(self) -> int:
@@ -398,9 +517,13 @@ class Result:
 
     @property
     def total_energy(self) -> np.ndarray:
-        """(F,) [J] kinetic + potential + elastic (where provided, see :func:`mechanical_energy`)."""
-        return mechanical_energy(self.kinetic_energy_translational, self.kinetic_energy_rotational,
-                                 self.potential_energy, self.elastic_energy)
+        """(F,) [J] kinetic + potential + elastic (where provided, see :func:`mechanical_energy`), and
+        the free parts' kinetic and potential energy (:meth:`PartRecord.energies`) where recorded."""
+        total = mechanical_energy(self.kinetic_energy_translational, self.kinetic_energy_rotational,
+                                  self.potential_energy, self.elastic_energy)
+        if self.part_record is not None:
+            total = total + self.part_record.energies()
+        return total
 
     @property
     def scene(self):
@@ -439,55 +562,180 @@ class Result:
     def save(self, path: str | Path) -> Path:
         """Write ``path`` (.npz): every array, plus ``meta`` as a JSON string. No pickle. Frames
         streamed to ``.npy`` files during the run stay there: the .npz names them (relative to its
-        folder) and :func:`load_result` maps them."""
+        folder) and :func:`load_result` maps them. Written atomically (:func:`write_npz`): a kill
+        during the write leaves the previous file, never a truncated one."""
         path = Path(path)
+        write_npz(path, self.to_arrays(path.parent))
+        return path
+
+    def to_arrays(self, folder: str | Path) -> dict[str, np.ndarray]:
+        """The arrays :meth:`save` writes, streamed files named relative to ``folder``."""
         meta = dict(self.meta)
         streamed = dict(meta.get("streamed", {}))
         arrays: dict[str, np.ndarray] = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("impacts", "impact_histogram", "parts", "contact_forces", "meta") or value is None:
+            if f.name in _RECORDS + ("meta",) or value is None:
                 continue
             if f.name in streamed:
                 if isinstance(value, np.memmap):
                     value.flush()
-                streamed[f.name] = os.path.relpath(os.path.abspath(streamed[f.name]), path.parent.resolve())
+                streamed[f.name] = os.path.relpath(os.path.abspath(streamed[f.name]), Path(folder).resolve())
                 continue
             arrays[f.name] = value
         if streamed:
             meta["streamed"] = streamed
         arrays.update(_record_arrays("impacts", self.impacts))
-        for name in ("impact_histogram", "parts", "contact_forces"):
+        for name in _RECORDS[1:]:
             if getattr(self, name) is not None:
                 arrays.update(_record_arrays(name, getattr(self, name)))
         arrays["meta_json"] = np.array(json.dumps(meta, default=_json_default))
-        with open(path, "wb") as fh:
+        return arrays
+
+    # --- for other tools: thin doors to drumsim.export, drumsim.plots and drumsim.render --------
+
+    def to_vtk(self, folder: str | Path, *, name: str = "result", every: int = 1) -> Path:
+        """VTK files for ParaView, one per frame plus a .pvd (:func:`drumsim.export.to_vtk`)."""
+        from .export import to_vtk
+
+        return to_vtk(self, folder, name=name, every=every)
+
+    def to_dataframe(self, what: str = "frames"):
+        """'frames' (per-frame scalars), 'impacts' or 'balls' as a pandas DataFrame
+        (:mod:`drumsim.export`; ``pip install "drumsim[tables]"``)."""
+        from .export import to_dataframe
+
+        return to_dataframe(self, what)
+
+    def to_csv(self, path: str | Path, what: str = "frames") -> Path:
+        """The same tables as CSV (:func:`drumsim.export.to_csv`)."""
+        from .export import to_csv
+
+        return to_csv(self, path, what)
+
+    def plot(self, path: str | Path | None = None):
+        """Energies, angle of repose and the regime's signature over time, a matplotlib Figure
+        (:func:`drumsim.plots.plot_result`)."""
+        from .plots import plot_result
+
+        return plot_result(self, path)
+
+    def _repr_png_(self) -> bytes | None:
+        """The last frame, for a notebook (None where it cannot be drawn)."""
+        from .render import frame_png
+
+        try:
+            return frame_png(self)
+        except DrumsimError:
+            return None
+
+    def _repr_html_(self) -> str:
+        """The summary beside the last frame, for a notebook."""
+        from .render import frame_html
+
+        return frame_html(self)
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` to the .npz ``path`` atomically: into a temporary file beside it, flushed
+    to disk (fsync), then renamed over ``path`` (and the folder synced), so that a crash or kill at
+    any moment leaves either the old file or the new one, whole. Raises ResultFileError if the
+    folder cannot be written."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
-        return path
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ResultFileError(f"cannot write {path}: {exc.strerror or exc}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a writer killed mid-write
+        stale.unlink(missing_ok=True)
+    try:
+        fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:  # some file systems cannot sync a folder; the rename is done either way
+        pass
+    return path
 
 
 def load_result(path: str | Path) -> Result:
     """Read a result written by :meth:`Result.save` (``allow_pickle=False``); streamed frames are
-    opened memory-mapped (read-only) from the ``.npy`` files the .npz names."""
+    opened memory-mapped (read-only) from the ``.npy`` files the .npz names. A missing, truncated,
+    corrupted or foreign file raises :class:`~drumsim.errors.ResultFileError`."""
     path = Path(path)
+    if not path.exists():
+        raise ResultFileError(f"{path}: no such result file")
+    if not path.is_file():
+        raise ResultFileError(f"{path} is not a file (a result is one .npz file)")
+    try:
+        return _load_result(path)
+    except ResultFileError:
+        raise
+    except (OSError, EOFError, ValueError, KeyError, TypeError, IndexError, zipfile.BadZipFile, zlib.error,
+            json.JSONDecodeError, UnicodeDecodeError, RecursionError, MemoryError) as exc:
+        raise ResultFileError(f"{path} is not a readable drumsim result (truncated, corrupted or not written "
+                              f"by Result.save): {type(exc).__name__}: {exc}") from None
+
+
+def _load_result(path: Path) -> Result:
     with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta_json"]))
         files = set(data.files)
+        if "meta_json" not in files or "times" not in files:
+            raise ResultFileError(f"{path} is an .npz file but not a drumsim result (no meta_json or times)")
+        meta = json.loads(str(data["meta_json"]))
+        if not isinstance(meta, dict):
+            raise ResultFileError(f"{path}: its meta_json is not a table")
         impacts = Impacts(**{name: data[f"impacts.{name}"] for name in _ROWS},
                           min_speed=float(data["impacts.min_speed"]) if "impacts.min_speed" in files else 0.0)
         hist = _read_record(ImpactHistogram, "impact_histogram", data)
         parts = _read_record(PartTallies, "parts", data)
         contacts = _read_record(ContactForces, "contact_forces", data)
+        part_record = _read_record(PartRecord, "part_record", data)
+        part_contacts = _read_record(PartContacts, "part_contacts", data)
         kw = {f.name: data[f.name] if f.name in files else None for f in fields(Result)
-              if f.name not in ("impacts", "impact_histogram", "parts", "contact_forces", "meta")}
+              if f.name not in _RECORDS + ("meta",)}
     n_frames = len(kw["times"])
     for name, rel in meta.get("streamed", {}).items():
         file = path.parent / rel
         if not file.exists():
-            raise DrumsimError(f"{path}: its {name} were streamed to {file}, which is missing")
+            raise ResultFileError(f"{path}: its {name} were streamed to {file}, which is missing")
         meta["streamed"][name] = str(file)
         kw[name] = np.load(file, mmap_mode="r", allow_pickle=False)[:n_frames]
-    return Result(**kw, impacts=impacts, impact_histogram=hist, parts=parts, meta=meta, contact_forces=contacts)
+    _check_shapes(path, kw)
+    return Result(**kw, impacts=impacts, impact_histogram=hist, parts=parts, meta=meta, contact_forces=contacts,
+                  part_record=part_record, part_contacts=part_contacts)
+
+
+#: Result fields saved as records of arrays (prefix.field), not as one array
+_RECORDS = ("impacts", "impact_histogram", "parts", "contact_forces", "part_record", "part_contacts")
+
+
+def _check_shapes(path: Path, kw: dict[str, Any]) -> None:
+    """Refuse a file whose arrays do not fit together (F frames, N balls)."""
+    f = len(kw["times"])
+    radii = kw.get("radii")
+    if radii is None or np.ndim(radii) != 1:
+        raise ResultFileError(f"{path}: no radii (N,) in it")
+    n = len(radii)
+    shapes = {"positions": (f, n, 2), "velocities": (f, n, 2), "angles": (f, n), "spins": (f, n),
+              "species": (n,), "masses": (n,), "inertias": (n,), "chamber_angle": (f,), "chamber_offset": (f, 2),
+              "kinetic_energy_translational": (f,), "potential_energy": (f,), "chamber_work": (f,),
+              "dissipated_energy": (f,), "chamber_torque": (f,)}
+    for name, shape in shapes.items():
+        a = kw.get(name)
+        if a is not None and tuple(np.shape(a)) != shape:
+            raise ResultFileError(f"{path}: {name} has shape {tuple(np.shape(a))}, expected {shape} "
+                                  f"for {f} frames of {n} balls (a truncated or corrupted file?)")
 
 
 def _record_arrays(prefix: str, record: Any) -> dict[str, np.ndarray]:
@@ -591,6 +839,22 @@ def _summary_load(r: Result) -> list[tuple[str, str]]:
         return [("load", f"(metrics unavailable: {exc})")]
 
 
+def _summary_health(r: Result) -> list[tuple[str, str]]:
+    """The run-health monitor's worst figures (drumsim.health)."""
+    h = r.meta.get("health")
+    if not h:
+        return []
+    parts = [f"largest overlap {100 * h.get('max_overlap', math.nan):.3g} % of a radius",
+             f"energy made from nothing {100 * h.get('energy_error', math.nan):.3g} % of the scale"]
+    if h.get("escaped"):
+        parts.append(f"{h['escaped']} ball(s) outside the chamber")
+    if h.get("non_finite"):
+        parts.append("non-finite values")
+    if h.get("breach"):
+        parts.append(f"breach: {h['breach']}")
+    return [("health", ", ".join(parts))]
+
+
 def _summary_state(r: Result) -> list[tuple[str, str]]:
     if r.meta.get("interrupted"):
         return [("note", "interrupted: the result holds the frames simulated so far")]
@@ -599,5 +863,5 @@ def _summary_state(r: Result) -> list[tuple[str, str]]:
 
 #: The sections of :meth:`Result.summary`, in order: functions Result -> [(label, text)].
 SUMMARY_SECTIONS: list[Callable[[Result], list[tuple[str, str]]]] = [
-    _summary_run, _summary_energy, _summary_impacts, _summary_parts, _summary_load, _summary_state,
+    _summary_run, _summary_energy, _summary_impacts, _summary_parts, _summary_load, _summary_health, _summary_state,
 ]

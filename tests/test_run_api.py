@@ -177,7 +177,8 @@ def flight() -> Scene:
 
 LOAD = {"torque_rate": 3.0, "power_rate": 5.0}
 ARRAYS = [f.name for f in dataclasses.fields(Result)
-          if f.name not in ("impacts", "impact_histogram", "parts", "contact_forces", "meta")]
+          if f.name not in ("impacts", "impact_histogram", "parts", "contact_forces", "part_record", "part_contacts",
+                            "meta")]  # the records (result._RECORDS), not arrays
 
 
 def run_fake(scene=None, **kw):
@@ -195,9 +196,10 @@ def assert_same_run(a: Result, b: Result, rtol=0.0):
             continue
         assert x.shape == y.shape and x.dtype == y.dtype, name
         if rtol:
-            assert np.allclose(x, y, rtol=rtol, atol=rtol * max(1.0, np.abs(x).max(initial=0.0))), name
+            assert np.allclose(x, y, rtol=rtol, atol=rtol * max(1.0, np.nanmax(np.abs(x), initial=0.0)),
+                               equal_nan=True), name
         else:
-            assert np.array_equal(x, y), name
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name  # a quantity not provided is NaN
     for f in dataclasses.fields(Impacts):
         assert np.array_equal(getattr(a.impacts, f.name), getattr(b.impacts, f.name)), f.name
     for record in ("impact_histogram", "parts"):
@@ -223,6 +225,7 @@ def test_result_shapes_dtypes_and_values():
         "chamber_offset": (F, 2), "chamber_angular_velocity": (F,), "chamber_velocity": (F, 2),
         "kinetic_energy_translational": (F,), "kinetic_energy_rotational": (F,), "potential_energy": (F,),
         "elastic_energy": (F,), "chamber_work": (F,), "dissipated_energy": (F,), "chamber_torque": (F,),
+        "effect_work": (F,),
     }
     assert set(shapes) == set(ARRAYS)
     for name, shape in shapes.items():
@@ -313,7 +316,8 @@ def drum() -> Scene:
 
 
 def test_equal_seeds_give_identical_results():
-    a, b, c = run_fake(drum(), seed=3), run_fake(drum(), seed=3), run_fake(drum(), seed=4)
+    # the fake flies the balls through the drum's wall (free flight is all it does): health off
+    a, b, c = (run_fake(drum(), seed=s, health=False) for s in (3, 3, 4))
     assert_same_run(a, b)
     assert not np.allclose(a.positions, c.positions)
 
@@ -407,8 +411,8 @@ def test_resume_after_ctrl_c_continues_to_the_uninterrupted_run(tmp_path):
     assert partial.n_frames == 16
     # the checkpoint pairs the 16 frames with the state at the last of them, not the state caught
     # half-way through the interrupted advance (step 155)
-    with np.load(tmp_path / "ck.state.npz") as state:
-        assert int(state["steps"][0]) == 150
+    with np.load(path) as data:  # the checkpoint holds the backend state beside the frames
+        assert int(data["state.steps"][0]) == 150
     resumed = drumsim.run(resume=path, progress=False)
     assert resumed.meta["complete"] and not resumed.meta["interrupted"]
     assert resumed.meta["steps"] == whole.meta["steps"] and resumed.meta["options"] == LOAD
@@ -458,6 +462,8 @@ def test_resume_needs_a_backend_state(tmp_path):
     path = tmp_path / "ck.npz"
     run_fake(backend="fake_nostate", checkpoint=path)
     assert path.exists() and not (tmp_path / "ck.state.npz").exists()
+    with np.load(path) as data:
+        assert not any(k.startswith("state.") for k in data.files)
     with pytest.raises(BackendError, match="no backend state"):
         drumsim.run(resume=path, progress=False)
 
@@ -683,7 +689,7 @@ def test_a_result_without_some_fields_round_trips(tmp_path):
 def test_memory_per_frame_is_stated():
     r = run_fake()
     n = r.n_balls
-    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * n * (2 + 2 + 1 + 1) + 8 * 13
+    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * n * (2 + 2 + 1 + 1) + 8 * 14  # 14 series (effect_work)
     assert r.meta["bytes_per_frame"]["ImpactRecorder"] == 4 * 3 * (31 + 1) + 8 * 3  # int32 counts, float energies
 
 
@@ -691,7 +697,7 @@ def test_streamed_frames_are_the_same_frames(tmp_path):
     whole = run_fake()
     folder = tmp_path / "frames"
     r = run_fake(recorders=[FrameRecorder(path=folder), ImpactRecorder()])
-    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * 13  # the frames are on disk
+    assert r.meta["bytes_per_frame"]["FrameRecorder"] == 8 * 14  # the frames are on disk
     for name in ("positions", "velocities", "angles", "spins"):
         arr = getattr(r, name)
         assert isinstance(arr, np.memmap) and not arr.flags.writeable, name
@@ -789,7 +795,7 @@ def test_summary_is_what_drumsim_run_prints(capsys):
     strip = lambda text: [line for line in text.splitlines() if not line.startswith("time")]  # noqa: E731
     assert strip(printed) == strip(summary)
     labels = [line.split()[0] for line in r.summary().splitlines() if line[:1] != " "]
-    assert labels == ["scene", "effects", "time", "energy", "impacts"]
+    assert labels == ["scene", "effects", "time", "energy", "impacts", "health"]  # health: issue 17
 
 
 def test_repr_is_short():

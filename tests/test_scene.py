@@ -318,13 +318,13 @@ def test_unknown_scene_name_lists_the_bundled_ones(tmp_path):
         load_scene(tmp_path / "missing.toml")
 
 
-def test_a_count_the_placement_lattice_cannot_hold_is_refused_at_placement():
+def test_a_count_the_placement_lattice_cannot_hold_is_refused_by_validation():
     # 30 balls of 3 mm in a 20 mm drum pass the bed-area check (84 % of the area, below MAX_FILL)
-    # but the loose placement lattice, kept 1.05 r off the wall, has fewer free sites.
-    scene = Scene(name="tight", chamber=Chamber(radius=0.02),
-                  species=(Species("m", RadiusDistribution.fixed(0.003), "steel", count=30),))
+    # but the placement lattice, kept off the wall, has fewer free sites: validation counts them
+    # (issue 17: the limit validation applies is the one placement can meet)
     with pytest.raises(SceneError) as info:
-        initial_balls(scene)
+        Scene(name="tight", chamber=Chamber(radius=0.02),
+              species=(Species("m", RadiusDistribution.fixed(0.003), "steel", count=30),))
     message = str(info.value)
     assert "cannot fit" in message and "30 balls" in message and "radius up to 0.003 m" in message
     assert "only" in message and "lower count or fill" in message
@@ -521,6 +521,11 @@ def _free_area(chamber: Chamber) -> float:
     return area - sum(math.pi * o.radius ** 2 for o in chamber.obstacles)
 
 
+def _parts_area(scene) -> float:
+    """The bundled parts' area: rectangles with corners rounded to rho, w h - (4 - pi) rho^2."""
+    return sum(p.size[0] * p.size[1] - (4 - math.pi) * p.edge_radius ** 2 for p in scene.parts)
+
+
 def _mean_square(r: RadiusDistribution) -> float:
     if r.kind == "uniform":  # (1 / (b - a)) integral of r^2 from a to b
         return (r.high ** 3 - r.low ** 3) / (3 * (r.high - r.low))
@@ -537,7 +542,7 @@ def test_counts_from_fill_follow_the_documented_formula(name):
         if species.fill is None:
             assert n == species.count
             continue
-        exact = species.fill * _free_area(scene.chamber) * RANDOM_CLOSE_PACKING_2D / (math.pi * _mean_square(species.radius))
+        exact = species.fill * (_free_area(scene.chamber) - _parts_area(scene)) * RANDOM_CLOSE_PACKING_2D / (math.pi * _mean_square(species.radius))
         assert abs(n - exact) <= 0.5 and n >= 1
     assert len(initial_balls(scene).radii) == sum(counts) == scene.n_balls
 

@@ -73,13 +73,30 @@ OUTPUTS: dict[str, str] = {
                       "the chamber [N m s] (NaN if not)",
     "impacts": "take_impacts(): every contact as it begins, with its normal closing speed",
     "checkpoint": "state() and restore(): continue a run exactly where it stopped",
+    "effect_work": "Frame.effect_work: the cumulative work of the drag, electrostatic and magnetic forces on the "
+                   "balls [J] (NaN without those effects, or if not provided)",
+    "parts": "Frame.parts (rigid parts' poses and velocities) and take_part_contacts(): the part contacts "
+             "begun and the impulse and sliding work binned along each part's perimeter",
 }
+
+
+@dataclass
+class PartFrame:
+    """The rigid parts at one instant (P parts, scene order), lab frame, SI; and, filled in by the
+    run loop from ``take_part_contacts()``, what they met since the last frame."""
+
+    positions: np.ndarray  # (P, 2) [m], centroids
+    angles: np.ndarray  # (P,) [rad]
+    velocities: np.ndarray  # (P, 2) [m/s]
+    spins: np.ndarray  # (P,) [rad/s]
+    contacts: Any = None  # drumsim.result.PartContacts begun since the last frame
+    cells: np.ndarray | None = None  # (3, C, 2): per class and cell, normal impulse [N s], sliding work [J]
 
 
 @dataclass
 class Frame:
     """The state at one instant, lab frame, SI. Arrays are copies the backend will not touch.
-    The last three are outputs a backend may not provide (see :data:`OUTPUTS`): then NaN."""
+    The last four are outputs a backend may not provide (see :data:`OUTPUTS`): then NaN."""
 
     time: float  # s
     positions: np.ndarray  # (N, 2) [m]
@@ -93,6 +110,8 @@ class Frame:
     elastic_energy: float = math.nan  # J, stored in contacts now
     chamber_work: float = math.nan  # J, done by the chamber on the balls since t = 0
     chamber_angular_impulse: float = math.nan  # N m s, time integral since t = 0 of the balls' torque on the chamber
+    effect_work: float = math.nan  # J, done by the fluid and the fields (drag, electrostatic, magnetic) since t = 0
+    parts: PartFrame | None = None  # rigid parts (a backend that provides 'parts', a scene with parts)
 
 
 class Backend(ABC):
@@ -156,6 +175,11 @@ class Backend(ABC):
         """Contacts begun since the last call (or since t = 0); only if ``'impacts'`` is provided."""
         raise NotImplementedError(f"backend '{self.name}' does not provide impacts")
 
+    def take_part_contacts(self) -> tuple[Any, np.ndarray]:
+        """(PartContacts begun, cells (3, C, 2) of normal impulse [N s] and sliding work [J]) since the
+        last call; only if ``'parts'`` is provided."""
+        raise NotImplementedError(f"backend '{self.name}' does not provide parts")
+
     def request(self, outputs: frozenset[str]) -> None:
         """Told once, before settling: the outputs of ``provides`` that the run's recorders read. A
         backend may skip the work of the others (the run still drains ``take_impacts`` every frame
@@ -183,8 +207,11 @@ def expected_impact_speed(scene: Scene, balls: InitialBalls) -> float:
     gravity plus the steady field of a revolving chamber (a planetary barrel's Omega^2 a)
     + the wall's peak speed (peak omega times the reach, plus the centre's peak speed: a
     vibration's A omega, a turret's Omega a) + the balls' initial speeds (including spin times
-    radius). At least 0.1 m/s: a chamber at rest still has balls that touch.
+    radius) + what electrostatic and magnetic forces can give (:func:`drumsim.fields.expected_speed`).
+    At least 0.1 m/s: a chamber at rest still has balls that touch.
     """
+    from ..fields import expected_speed
+
     geom = scene_geometry(scene)
     g = math.hypot(*scene.gravity) if "gravity" in scene.effects else 0.0
     g += scene.motion.peak_centripetal_acceleration()
@@ -196,11 +223,27 @@ def expected_impact_speed(scene: Scene, balls: InitialBalls) -> float:
             pts.append(geom.segments.reshape(-1, 2))
         if len(geom.convex):
             pts.append(geom.convex[:, :2])
+        pts += [np.array([p.position]) for p in scene.parts]
         pts = np.concatenate(pts)
-        height = float(np.ptp(pts[:, 1]) + np.ptp(pts[:, 0])) + 2 * float(balls.radii.max())
+        height = float(np.ptp(pts[:, 1]) + np.ptp(pts[:, 0])) + (2 * float(balls.radii.max()) if balls.n else 0.0)
         reach = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
     m = scene.motion
     v0 = float(np.max(np.hypot(balls.velocities[:, 0], balls.velocities[:, 1])
                       + np.abs(balls.spins) * balls.radii)) if balls.n else 0.0
     v = v0 + math.sqrt(2.0 * g * height) + m.peak_angular_speed() * reach + m.peak_translation_speed()
+    if balls.n:
+        v += expected_speed(scene, balls.radii, balls.masses, balls.species, balls.positions)
     return max(v, 0.1)
+
+
+def drag_relaxation_time(scene: Scene, balls: InitialBalls, speed: float) -> float:
+    """The shortest relaxation time [s] of a ball's velocity under the scene's drag
+    (:func:`drumsim.effects.drag.relaxation_time` at ``speed`` [m/s] and at rest; inf without
+    drag): explicit steps must stay well below it."""
+    from ..effects.drag import DRAG_LAWS, relaxation_time
+
+    if "drag" not in scene.effects or balls.n == 0:
+        return math.inf
+    f = scene.fluid
+    return min(relaxation_time(float(m), float(r), f.density, f.viscosity, speed, DRAG_LAWS[scene.drag.law])
+               for m, r in zip(balls.masses, balls.radii))

@@ -22,23 +22,32 @@ H history values per contact, T chunks (threads):
   :mod:`drumsim.backends.compiled`), ``surf_mat``, ``surf_class``; per ball the candidates ``n``
   (N,), ``s`` (N, KW) surface ids, history ``h`` (N KW, H) (row i KW + q), ``on`` (N, KW);
 * :class:`Path`: the chamber at each step of a call, (n,) arrays: time ``t`` [s], ``ang`` [rad],
-  centre ``offx``, ``offy`` [m], ``om`` [rad/s], centre velocity ``vx``, ``vy`` [m/s];
+  centre ``offx``, ``offy`` [m], ``om`` [rad/s], centre velocity ``vx``, ``vy`` [m/s], angular
+  acceleration ``al`` [rad/s^2], centre acceleration ``ax``, ``ay`` [m/s^2];
+* the effects beyond contact (drag, electrostatic, magnetic): the tuples of
+  :mod:`drumsim.backends.field_kernels`, whose per-ball arrays (charges ``Electric.q``,
+  susceptibilities ``Magnetic.chi``) keep the scene's ball numbering (scenes with them run on one
+  chunk, never renumbered); :class:`Lubrication` for a contact
+  damping that comes from the fluid;
 * :class:`Scratch`: one step's trial state (below); :class:`Chunks`: the split into threads.
 
 History row of a contact: ``h[0]`` the tangential spring xi [m]; with contact-force recording also
 ``h[1]`` start time [s], ``h[2]`` peak normal force [N], ``h[3]`` normal impulse [N s],
-``h[4]`` tangential impulse [N s] (along t = (-n_y, n_x), n from j into i). Swapping i and j leaves
-all five unchanged (n and t flip with the relative velocity), so a pair's history survives a
+``h[4]`` tangential impulse [N s] (along t = (-n_y, n_x), n from j into i); with a lubricated
+restitution, last, the contact's Tsuji damping gamma, fixed at first touch from its Stokes number.
+Swapping i and j leaves all of them unchanged (n and t flip with the relative velocity), so a pair's history survives a
 renumbering that swaps its ends.
 
-**Effects are compiled in or out.** Friction, rolling resistance and contact-force recording are
-arguments that are either their data or ``None``; numba compiles one specialisation per
+**Effects are compiled in or out.** Friction, rolling resistance, contact-force recording, the
+lubricated restitution, drag, electrostatic and magnetic forces, contact itself (``normal``), and
+the timing of the force terms (``clock``) are arguments that are either their data or ``None``; numba compiles one specialisation per
 combination and removes every ``if x is not None`` branch of an absent effect before typing it (a
 branch that survived would not compile: it reads fields of ``None``), so an effect that is off is
 never evaluated nor branched on. Each specialisation is cached on disk (tests/test_hertz_kernels.py
 checks that a fresh process compiles none again). New effects (body forces, pair forces) join the
-same way: one more argument, data or ``None``, and a call in :func:`chunk_forces` (per-ball terms
-over the chunk's own balls ``lo..hi``, after :func:`body_forces`). The threaded kernel is one more
+same way: one more argument, data or ``None``, and a call in :func:`chunk_step` (per-ball terms
+over the chunk's own balls ``lo..hi``, after :func:`body_forces`; a term that loops over all balls
+or keeps ball indices (drag, electrostatic, magnetic, parts) runs with one chunk only). The threaded kernel is one more
 such argument (``threaded``: None or True), so a serial run never compiles the parallel code.
 
 **Neighbour search** (:func:`rebuild`): balls binned in cells of side 2 r_max + skin by a counting
@@ -57,7 +66,7 @@ depends only on the state (the rebuild count), so a resumed run renumbers at the
 (T + 1,), balanced by work; chunk c owns balls lo..hi-1 and the pair rows starting there. A pair
 (i, j) whose j lies beyond hi (an *edge* pair) would write to another chunk's ball: its force is
 computed first, for all chunks at once (:func:`ball_contacts` with ``edges``), into a slot; then every chunk
-(:func:`chunk_forces`) resets its balls' sums, adds the edge forces that other chunks' rows give
+(:func:`chunk_step`) resets its balls' sums, adds the edge forces that other chunks' rows give
 its balls (in row order), runs its rows and walls as the serial loop does (an edge pair's slot in
 its place in the row), and finishes its balls' step. Each ball's forces are therefore summed in
 exactly the serial order, and the logs (impact rows, contact rows, the chamber's work) are merged
@@ -69,6 +78,11 @@ kick, the next step's trial drift and rebuild test); the rebuild and the merges 
 Step order, per step k (:func:`run_steps`): the trial drift to t_k (half kick, drift: ``Scratch``,
 from the committed state, done at the end of the previous step), a rebuild if a ball has moved half
 the skin, the forces at t_k with the predicted velocities, the second half kick, commit.
+
+**What each term costs.** With ``clock`` (an int64 array of :data:`TIMING_SLOTS`), every
+:data:`TIMING_STRIDE`-th step reads the process's CPU clock around each force term and the whole
+step (~0.2 us a reading, so ~0.03 % of a step at N = 2000 over the stride), for the shares of step
+time that ``result.meta['effect_cost']`` reports.
 """
 from __future__ import annotations
 
@@ -78,12 +92,14 @@ from collections import namedtuple
 import numpy as np
 from numba import prange
 
+from . import part_kernels as _parts
 from .compiled import jit as _jit
 from .compiled import jit_inline as _jit_inline
 from .compiled import jit_parallel as _jit_parallel
 from .compiled import (
     body_from_lab,
     contact_lever,
+    cpu_clock_ns,
     damping_coefficient,
     effective_radius,
     hertz_elastic_energy,
@@ -94,10 +110,13 @@ from .compiled import (
     record_impact,
     rigid_point_velocity,
     rolling_resistance_torque,
+    stokes_number,
+    lubricated_restitution,
     surface_contact,
     tangential_damping,
     tangential_force,
 )
+from .field_kernels import added_mass_work, charge_contacts, drag_forces, electric_forces, magnetic_forces
 
 # status codes returned by run_steps
 DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL, EDGES_FULL = 0, 1, 2, 3, 4, 5
@@ -107,7 +126,7 @@ Normal = namedtuple("Normal", "estar gamma")
 Friction = namedtuple("Friction", "gstar mu")
 Pairs = namedtuple("Pairs", "start j h on")
 Walls = namedtuple("Walls", "seg conc conv surf_mat surf_class n s h on")
-Path = namedtuple("Path", "t ang offx offy om vx vy")
+Path = namedtuple("Path", "t ang offx offy om vx vy al ax ay")
 #: Verlet-list upkeep: skin [m], cells (bool: binned search, else all pairs), reference positions in
 #: the lab and body frames (N, 2), body-frame positions now (N, 2), a spare Pairs (the old list
 #: while a new one is built), ``order`` (N,) kernel index -> scene index, ``sort_every``
@@ -140,17 +159,58 @@ Edges = namedtuple("Edges", "start q i flag f ghost_start ghost")
 #: rows), ``work`` (N KW, 4): the contact's work [J] and angular impulse [N m s], the rolling
 #: couple's work and angular impulse
 WallLog = namedtuple("WallLog", "n row work")
-#: the chamber at one instant: cos, sin of its angle, centre [m], angular velocity, centre velocity
-Pose = namedtuple("Pose", "c s ox oy om vx vy")
+#: the chamber at one instant: cos, sin of its angle, centre [m], angular velocity, centre velocity,
+#: angular acceleration, centre acceleration
+Pose = namedtuple("Pose", "c s ox oy om vx vy al ax ay")
+#: a contact damping from the fluid (drumsim.effects.drag, lubricated restitution): viscosity
+#: ``mu`` [Pa s], the dry restitution ``e_dry`` (M, M), the table ``e_table`` (ascending) ->
+#: ``gamma_table`` of Tsuji's damping for a restitution, the history column ``col`` that keeps it
+Lubrication = namedtuple("Lubrication", "mu e_dry e_table gamma_table col")
+
 
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
 EDGE_CONTACT, EDGE_FIRST, EDGE_ENDED = 1, 2, 4  # edge_flag bits
+
+#: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
+#: rolling), whole steps, the number of steps timed, and of all steps
+T_GRAVITY, T_DRAG, T_ELECTRIC, T_MAGNETIC, T_CONTACT, T_STEP, T_SAMPLES, T_COUNT = range(8)
+TIMING_SLOTS = 8
+TIMING_STRIDE = 64  # every 64th step is timed (counted over calls: short calls do not time more)
+
+
+@_jit
+def _due(clock):
+    """Whether this step is timed: every TIMING_STRIDE-th step counted in ``clock`` (never without one)."""
+    if clock is not None:
+        clock[T_COUNT] += 1
+        return clock[T_COUNT] % TIMING_STRIDE == 1
+    return False
 
 
 @_jit
 def pose_at(path, k):
     return Pose(math.cos(path.ang[k]), math.sin(path.ang[k]), path.offx[k], path.offy[k],
-                path.om[k], path.vx[k], path.vy[k])
+                path.om[k], path.vx[k], path.vy[k], path.al[k], path.ax[k], path.ay[k])
+
+
+@_jit
+def _start(clock, timed):
+    """The CPU clock [ns] if this step is timed, else 0."""
+    if clock is not None:
+        if timed:
+            return cpu_clock_ns()
+    return 0
+
+
+@_jit
+def _lap(clock, timed, slot, t0):
+    """Charge the CPU time since ``t0`` to ``clock[slot]`` (a timed step only); the clock now."""
+    if clock is not None:
+        if timed:
+            now = cpu_clock_ns()
+            clock[slot] += now - t0
+            return now
+    return t0
 
 
 def make_chunks(n: int, kw: int, threads: int, edges: int) -> tuple:
@@ -184,6 +244,8 @@ def bin_balls(x, cell, max_cells):
         ymin = min(ymin, x[i, 1])
         xmax = max(xmax, x[i, 0])
         ymax = max(ymax, x[i, 1])
+    if n == 0:
+        xmin = ymin = xmax = ymax = 0.0
     side = cell
     ncx = int((xmax - xmin) / side) + 3
     ncy = int((ymax - ymin) / side) + 3
@@ -523,12 +585,18 @@ def partition(pairs, walls, ch, eg):
 
 
 @_jit_inline
-def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt):
+def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt, first, lub):
     """Normal and tangential force [N] of one contact between materials a and b, its history row
     ``h[q]`` updated: the one place where the effect functions are put together, for ball-ball and
-    ball-wall contacts alike. ``fric`` None: frictionless (compiled out)."""
+    ball-wall contacts alike. ``fric`` None: frictionless; ``lub`` None: the pair's own damping
+    (both compiled out). With ``lub`` the damping is the contact's own, set at its ``first`` step
+    from the restitution its Stokes number gives (:func:`wet_gamma`)."""
     n0 = hertz_stiffness(normal.estar[a, b], rstar)
     gamma = normal.gamma[a, b]
+    if lub is not None:
+        if first:
+            h[q, lub.col] = wet_gamma(lub, a, b, mstar, rstar, -vn)
+        gamma = h[q, lub.col]
     fn = hertz_normal_force(delta, vn, n0, damping_coefficient(gamma, mstar, n0))
     ft = 0.0
     if fric is not None:
@@ -536,6 +604,14 @@ def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt):
         ft, h[q, 0] = tangential_force(h[q, 0] + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt),
                                        fric.mu[a, b], fn)
     return fn, ft
+
+
+@_jit
+def wet_gamma(lub, a, b, mstar, rstar, speed):
+    """Tsuji damping for the lubricated restitution of an impact at closing ``speed`` [m/s]
+    (drumsim.effects.drag.lubricated_restitution), from the e -> gamma table."""
+    e = lubricated_restitution(lub.e_dry[a, b], stokes_number(mstar, max(speed, 0.0), rstar, lub.mu))
+    return np.interp(e, lub.e_table, lub.gamma_table)
 
 
 @_jit
@@ -593,7 +669,7 @@ def edge_reactions(c, acc, alpha, nbj, mur, eg):
 
 
 @_jit
-def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg):
+def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub):
     """Ball-ball contacts at time t, with the step's positions ``s.xt`` and predicted velocities
     ``s.vp``, ``s.wp``; the pairs' history updated. ``edges`` True: chunk c's edge pairs (j in a
     later chunk), their forces into their slots (:class:`Edges`), what is recorded of them left for
@@ -668,7 +744,8 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
             on[q] = 1
         a, cm = mat[i], mat[j]
         rstar = effective_radius(r[i], 1.0 / r[j])
-        fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, cm, normal, fric, dt)
+        fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, cm, normal, fric, dt,
+                               first, lub)
         if rec is not None:
             _record_step(hist, q, t, first, fn, ft, dt)
         fx = fn * nx + ft * tx
@@ -680,10 +757,12 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
         if edges:
             flags[k] = EDGE_CONTACT | (EDGE_FIRST if first else 0)
             f[k, 0], f[k, 1], f[k, 2], f[k, 3], f[k, 4] = fx, fy, li * ft, lj * ft, mr
-            f[k, 5], f[k, 6], f[k, 7] = -vn, x[i, 0] - li * nx, x[i, 1] - li * ny
+            # a contact can begin with the step's velocities already parting (a strong field force
+            # turned them within the step): it began at zero closing speed, as pymunk's rows say
+            f[k, 5], f[k, 6], f[k, 7] = max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny
         else:
             if first:
-                record_impact(imp, imp_n, t, i, j, 0, -vn, x[i, 0] - li * nx, x[i, 1] - li * ny)
+                record_impact(imp, imp_n, t, i, j, 0, max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny)  # as above
             acc[i, 0] += fx
             acc[i, 1] += fy
             acc[j, 0] -= fx
@@ -698,7 +777,7 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
 
 
 @_jit
-def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec, ch, wl):
+def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec, ch, wl, lub):
     """Chunk c's ball-wall contacts at time t (as :func:`ball_contacts`), in the chamber's body
     frame at ``pose``; the chamber's work and angular impulse go to ``diag`` (one chunk) or, in
     order, to the chunk's part of the wall log (several: summed in :func:`merge_logs`)."""
@@ -742,10 +821,10 @@ def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec
             first = on[i, q] == 0
             if first:
                 on[i, q] = 1
-                record_impact(imp, imp_n, t, i, sid, surf_class[sid], -vn, px, py)
+                record_impact(imp, imp_n, t, i, sid, surf_class[sid], max(0.0, -vn), px, py)  # as ball_contacts
             a, cm = mat[i], surf_mat[sid]
             rstar = effective_radius(r[i], curv)
-            fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, cm, normal, fric, dt)
+            fn, ft = contact_force(hist, row, delta, vn, vt, rstar, m[i], a, cm, normal, fric, dt, first, lub)
             if rec is not None:
                 _record_step(hist, row, t, first, fn, ft, dt)
             fx = fn * nx + ft * tx
@@ -808,44 +887,71 @@ def trial(c, dt, b, s, pose, ref, limit2, ch):
 
 @_jit
 def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref,
-               limit2, nxt, more):
+               limit2, nxt, more, parts, lub, drag, elec, magn, clock, timed):
     """Chunk c at time t: its balls' accelerations into b.acc (N, 2) and b.alpha (N,), each ball's
-    force terms in the order of the serial loop (per-ball terms, the reactions of earlier chunks'
-    edge pairs, the pair rows, the walls); with ``step``, the second half kick and commit, and with
-    ``more`` the next step's trial state at the pose ``nxt``."""
+    force terms in the order of the serial loop (gravity, drag, electrostatic, magnetic, the
+    reactions of earlier chunks' edge pairs, the pair rows, the walls, the rigid parts' contacts);
+    with ``step``, the second half kick and commit, and with ``more`` the next step's trial state
+    at the pose ``nxt``. Each effect is compiled out when its argument is None (``normal`` None: no
+    contacts). ``parts`` (:mod:`.part_kernels`) and the fields (:mod:`.field_kernels`) only with
+    one chunk: their loops run over all balls. With ``clock`` and ``timed``, each term's CPU time
+    is added to its slot."""
     lo, hi = ch.bounds[c], ch.bounds[c + 1]
     x, v, th, w, acc, alpha, m, inertia = b.x, b.v, b.th, b.w, b.acc, b.alpha, b.m, b.inertia
+    # the balls at the step's trial state, for the terms that take a Balls
+    bt = Balls(s.xt, s.vp, b.th, s.wp, acc, alpha, b.r, b.m, inertia, b.mat)
+    t0 = _start(clock, timed)
     body_forces(acc, alpha, m, lo, hi, gx, gy)
-    # (per-ball force terms of further effects join here, over lo..hi)
-    edge_reactions(c, acc, alpha, pairs.j, mur, eg)
-    ball_contacts(c, False, t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
-    wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, log.diag, log.imp, rec, ch, wl)
-    xt, vh, wh = s.xt, s.vh, s.wh
-    for i in range(lo, hi):  # accelerations; the second half kick; commit
+    t0 = _lap(clock, timed, T_GRAVITY, t0)
+    if drag is not None:
+        drag_forces(bt, s.vp, s.wp, pose, drag, dt)
+        t0 = _lap(clock, timed, T_DRAG, t0)
+    if elec is not None:
+        electric_forces(bt, s.vp, pose, elec, dt)
+        t0 = _lap(clock, timed, T_ELECTRIC, t0)
+    if magn is not None:
+        magnetic_forces(t, bt, s.vp, pose, magn, dt)
+        t0 = _lap(clock, timed, T_MAGNETIC, t0)
+    if normal is not None:
+        edge_reactions(c, acc, alpha, pairs.j, mur, eg)
+        ball_contacts(c, False, t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
+        wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, log.diag, log.imp, rec, ch, wl, lub)
+        if parts is not None:  # rows after the chunk's own
+            _parts.forces(t, dt, bt, s.vp, s.wp, pose, gx, gy, normal, fric, mur, walls, parts,
+                          Log(log.imp, ch.imp_n[c:c + 1], log.diag, log.counters))
+        t0 = _lap(clock, timed, T_CONTACT, t0)
+    for i in range(lo, hi):  # accelerations
         acc[i, 0] /= m[i]
         acc[i, 1] /= m[i]
         alpha[i] /= inertia[i]
-        if step:
+    if drag is not None:
+        if drag.added:
+            added_mass_work(bt, s.vp, drag, dt)
+            _lap(clock, timed, T_DRAG, t0)
+    if step:  # the second half kick; commit
+        xt, vh, wh = s.xt, s.vh, s.wh
+        for i in range(lo, hi):
             v[i, 0] = vh[i, 0] + 0.5 * dt * acc[i, 0]
             v[i, 1] = vh[i, 1] + 0.5 * dt * acc[i, 1]
             w[i] = wh[i] + 0.5 * dt * alpha[i]
             x[i, 0] = xt[i, 0]
             x[i, 1] = xt[i, 1]
             th[i] += dt * wh[i]
-    if step and more:
-        trial(c, dt, b, s, nxt, ref, limit2, ch)
+        if more:
+            trial(c, dt, b, s, nxt, ref, limit2, ch)
 
 
-def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg):
+def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub):
     for c in prange(ch.flag.shape[0]):
-        ball_contacts(c, True, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg)
+        ball_contacts(c, True, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub)
 
 
 def _chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref, limit2,
                 nxt, more):
+    """The chunks on numba's threads, without the one-chunk terms (parts, fields, the clock)."""
     for c in prange(ch.flag.shape[0]):
         chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref,
-                   limit2, nxt, more)
+                   limit2, nxt, more, None, None, None, None, None, None, False)
 
 
 def _trial_pass(dt, b, s, pose, ref, limit2, ch):
@@ -854,8 +960,9 @@ def _trial_pass(dt, b, s, pose, ref, limit2, ch):
 
 
 # each pass compiled twice from the one source: serial (prange is range) and on numba's threads
+# (the chunk pass only threaded: serially, the callers loop over chunk_step, which takes the parts)
 edge_pass, edge_pass_threaded = _jit(_edge_pass), _jit_parallel(_edge_pass)
-chunk_pass, chunk_pass_threaded = _jit(_chunk_pass), _jit_parallel(_chunk_pass)
+chunk_pass_threaded = _jit_parallel(_chunk_pass)
 trial_pass, trial_pass_threaded = _jit(_trial_pass), _jit_parallel(_trial_pass)
 
 
@@ -906,21 +1013,24 @@ def merge_logs(log, rec, pairs, kw, ch, wl, mur):
 
 
 @_jit
-def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, ch, eg, wl, threaded):
+def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, ch, eg, wl, threaded,
+                   parts, lub, drag, elec, magn):
     """Accelerations at time t into b.acc (N, 2) and b.alpha (N,) for the positions ``s.xt`` and
     velocities ``s.vp``, ``s.wp``, nothing committed (the start of a run; the caller has made room
-    for the rows). Returns DONE or EDGES_FULL."""
+    for the rows). The terms as :func:`chunk_step` (parts and fields: one chunk). Returns DONE or
+    EDGES_FULL."""
     if not partition(pairs, walls, ch, eg):
         return EDGES_FULL
     kw = walls.s.shape[1]
     ref = (nbr.x_ref, nbr.xb, nbr.xb_ref)  # flat: a parallel loop takes tuples of arrays, not tuples of tuples
     open_logs(log, rec, pairs, kw, ch)
     if threaded is None:
-        edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
-        chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False, ref, 0.0,
-                   pose, False)
+        edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
+        for c in range(ch.flag.shape[0]):
+            chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False,
+                       ref, 0.0, pose, False, parts, lub, drag, elec, magn, None, False)
     else:
-        edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+        edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, None)
         chunk_pass_threaded(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False,
                             ref, 0.0, pose, False)
     merge_logs(log, rec, pairs, kw, ch, wl, mur)
@@ -960,7 +1070,7 @@ def elastic_energy(b, pose, normal, fric, pairs, walls):
 
 @_jit
 def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr, log, rec, scratch, ch, eg, wl,
-              threaded):
+              threaded, parts, lub, drag, elec, magn, clock):
     """Up to ``n_steps`` velocity-Verlet steps; step k ends at time ``path.t[k]`` with the
     chamber at that row of ``path`` (the caller computes the times from a global step count, so
     that how steps are split into calls never changes them). ``threaded`` None: the chunks one
@@ -968,7 +1078,10 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
 
     Each step: (1) the trial drift (half kick, drift: at the end of the previous step, or on entry)
     and, if a ball has moved half the skin, a rebuild of the Verlet list and wall candidates;
-    (2) the force terms at the new time; (3) the second half kick, commit. Returns (steps done,
+    (2) the force terms at the new time (and, with contact charging, the charge the new contacts
+    exchange); (3) the second half kick, commit. ``normal`` None: no contacts, no neighbour
+    upkeep. ``parts``, ``lub``, the fields and ``clock`` as :func:`chunk_step` (one chunk only:
+    the backend runs scenes with them on one thread). Returns (steps done,
     status). A step is never left half done: on REBUILD_OVERFLOW (the pair list needs more room),
     WALLS_OVERFLOW (a ball has more wall candidates than ``walls.s`` has columns), EDGES_FULL (more
     edge pairs than ``eg`` holds), IMPACTS_FULL or CONTACTS_FULL the committed state is that after
@@ -988,32 +1101,55 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     else:
         trial_pass_threaded(dt, b, s, pose_at(path, 0), ref, limit2, ch)
     for k in range(n_steps):
+        timed = _due(clock)
+        t_step = _start(clock, timed)
         pose = pose_at(path, k)
-        # 1. neighbour upkeep (the trial state is ready)
-        if ch.flag.any():
-            status = rebuild(b, s, nbr, pairs, walls, log.counters)
-            if status != DONE:
-                return k, status
-            if not partition(pairs, walls, ch, eg):
-                return k, EDGES_FULL
-        if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
-            return k, IMPACTS_FULL
-        if rec is not None:
-            if rec.n[0] + pairs.start[n] + room > rec.rows.shape[0]:
-                return k, CONTACTS_FULL
+        if normal is not None:
+            # 1. neighbour upkeep (the trial state is ready)
+            rebuilt = ch.flag.any()
+            if rebuilt:
+                status = rebuild(b, s, nbr, pairs, walls, log.counters)
+                if status != DONE:
+                    return k, status
+                if not partition(pairs, walls, ch, eg):
+                    return k, EDGES_FULL
+            if parts is not None:
+                status = _parts.upkeep(s.xt, b.r, nbr.skin, pose, dt, parts, rebuilt, log.imp_n,
+                                       log.imp.shape[0], pairs.start[n] + room)
+                if status != DONE:
+                    return k, status
+            if log.imp_n[0] + pairs.start[n] + room > log.imp.shape[0]:
+                return k, IMPACTS_FULL
+            if rec is not None:
+                if rec.n[0] + pairs.start[n] + room > rec.rows.shape[0]:
+                    return k, CONTACTS_FULL
         # 2. forces at the new time, 3. half kick and commit; then the next step's trial
+        if parts is not None:
+            _parts.kick_drift(parts.body, dt, pose)
         open_logs(log, rec, pairs, kw, ch)
         t, more = path.t[k], k + 1 < n_steps
         nxt = pose_at(path, k + 1) if more else pose
+        first_row = log.imp_n[0]
         if threaded is None:
             if eg.start[nch] > 0:
-                edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+                edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
             for c in range(nch):
                 chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
-                           ref, limit2, nxt, more)
+                           ref, limit2, nxt, more, parts, lub, drag, elec, magn, clock, timed)
         else:
-            edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg)
+            edge_pass_threaded(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, None)
             chunk_pass_threaded(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
                                 ref, limit2, nxt, more)
         merge_logs(log, rec, pairs, kw, ch, wl, mur)
+        if elec is not None:
+            if elec.charging:  # the balls committed at the new time
+                t0 = _start(clock, timed)
+                charge_contacts(log.imp, first_row, log.imp_n[0], b, pose, elec)
+                _lap(clock, timed, T_ELECTRIC, t0)
+        if parts is not None:
+            _parts.kick(parts.body, dt)
+        _lap(clock, timed, T_STEP, t_step)
+        if clock is not None:
+            if timed:
+                clock[T_SAMPLES] += 1
     return n_steps, DONE

@@ -9,7 +9,11 @@ stiffness). What the adapter does, per step of ``dt``:
    analytic motion, ``(pose(t + dt) - pose_body) / dt``, so that pymunk's own integration lands
    on the analytic pose at the end of the step and contacts see the wall's velocity;
 2. rolling (if asked): a torque per ball from :func:`drumsim.effects.rolling.rolling_resistance_torque`
-   with the normal force of each contact from the previous step's impulse / dt;
+   with the normal force of each contact from the previous step's impulse / dt; drag, electrostatic
+   and magnetic forces (if asked): the compiled terms the Hertz backend uses
+   (:mod:`drumsim.backends.field_kernels`), evaluated at the positions the step will move the
+   balls to (x + h v: pymunk moves positions first, then applies forces to velocities, so this is
+   symplectic Euler) and the velocities before it, set as the bodies' forces and torques;
 3. ``space.step(dt)`` (``substeps`` times, dt / substeps each);
 4. the bodies' state and the arbiters read in bulk (``pymunk.batch``), only the fields needed,
    and reduced by one compiled kernel (:mod:`drumsim.backends.pymunk_kernels`): the chamber's
@@ -41,20 +45,30 @@ refused.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import TimeStepError
+from ..errors import BackendError, TimeStepError
 from ..initial import InitialBalls, scene_geometry
 from ..result import Impacts
 from ..scene import Scene
-from .base import Backend, BackendOption, Frame, expected_impact_speed, in_range, whole_number
+from .base import (Backend, BackendOption, Frame, PartFrame, drag_relaxation_time, expected_impact_speed, in_range,
+                   whole_number)
 
 #: A user dt is refused above this travel per step, in smallest radii: past one radius a ball's
 #: centre can cross a zero-thickness lifter or another ball within one step; half of that leaves
 #: room for the speed estimate being low by 2x.
 MAX_STEP_FRACTION = 0.5
+#: the automatic step's fraction of the drag's relaxation time, and the largest a user dt may take
+#: (explicit drag on the velocity before the step is stable below 2 tau_d)
+DRAG_STEP_FRACTION, MAX_DRAG_FRACTION = 0.1, 0.5
+
+#: pymunk's contacts are rigid: it ignores stiffness (youngs_modulus). Where Hertz would let
+#: contacts overlap by more than this fraction of the radius at the expected impact speed, the
+#: stiffness matters (soft contacts last long and let the bed compress) and the backend says so.
+STIFFNESS_MATTERS = 0.1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -88,6 +102,42 @@ def fit_products(pairs: dict[tuple[str, str], float]) -> tuple[dict[str, float],
     return values, misses
 
 
+def _wet_restitution(scene: Scene, mats, e_pairs):
+    """A function of a pymunk arbiter at first contact: the lubricated restitution of
+    :func:`drumsim.effects.drag.lubricated_restitution` at its Stokes number (closing speed of the
+    bodies' centres along the normal, m* of the bodies, R* of the shapes: a segment of the wall
+    is flat)."""
+    import pymunk
+
+    from ..effects.drag import lubricated_restitution, stokes_number
+
+    mu = scene.fluid.viscosity
+    nm = len(mats)
+    e_dry = {}
+    for (a, b), e in e_pairs.items():
+        e_dry[a, b] = e_dry[b, a] = e
+
+    def key(shape):
+        c = shape.collision_type - 1
+        return ("w", c - nm) if c >= nm else ("b", c)
+
+    def wet(arbiter) -> float:
+        sa, sb = arbiter.shapes
+        ba, bb = sa.body, sb.body
+        n = arbiter.normal  # from a to b
+        dv = ba.velocity - bb.velocity
+        closing = max(0.0, dv.x * n.x + dv.y * n.y)
+        ra = sa.radius if isinstance(sa, pymunk.Circle) else 0.0
+        rb = sb.radius if isinstance(sb, pymunk.Circle) else 0.0
+        r_star = 1.0 / (1.0 / ra + 1.0 / rb) if ra and rb else (ra or rb)
+        ma = ba.mass if ba.body_type == ba.DYNAMIC else math.inf
+        mb = bb.mass if bb.body_type == bb.DYNAMIC else math.inf
+        m_star = 1.0 / (1.0 / ma + 1.0 / mb)
+        return lubricated_restitution(e_dry[key(sa), key(sb)], stokes_number(m_star, closing, r_star, mu))
+
+    return wet
+
+
 # ---------------------------------------------------------------------------------------------
 
 
@@ -95,9 +145,11 @@ class PymunkBackend(Backend):
     """Rigid balls, impulse contacts (pymunk 7 / Chipmunk2D), the chamber as one kinematic body."""
 
     name: ClassVar[str] = "pymunk"
-    supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling"})
+    supported_effects: ClassVar[frozenset[str]] = frozenset({"gravity", "contact", "friction", "rolling", "drag",
+                                                             "electrostatic", "magnetic"})
     #: no elastic_energy: contacts are rigid constraints, they store none
-    provides: ClassVar[frozenset[str]] = frozenset({"chamber_work", "chamber_torque", "impacts", "checkpoint"})
+    provides: ClassVar[frozenset[str]] = frozenset({"chamber_work", "chamber_torque", "impacts", "checkpoint",
+                                                    "effect_work", "parts"})
     options: ClassVar[dict[str, BackendOption]] = {
         "step_fraction": BackendOption(
             0.1, "automatic dt: largest travel per step at the expected top speed, in smallest radii "
@@ -138,7 +190,6 @@ class PymunkBackend(Backend):
         import pymunk
         import pymunk.batch as batch
 
-
         self._pm, self._batch = pymunk, batch
         opt = self.option_values
         n = balls.n
@@ -146,20 +197,34 @@ class PymunkBackend(Backend):
         self.r = balls.radii.astype(float)
         self.inertia = balls.inertias.astype(float)
         self.mat = balls.material.astype(np.int64)
-        r_min = float(self.r.min())
+        self.scene_parts = None
+        if scene.parts:
+            from ..parts import scene_parts_arrays
+
+            self.scene_parts = scene_parts_arrays(scene)
+        # the length steps and slop are measured in: the smallest ball (a tenth of the smallest part without balls)
+        r_min = float(self.r.min()) if n else 0.1 * min(o.equal_area_radius for o in self.scene_parts.outlines)
+        self._r_min = r_min
         effects = set(scene.effects)
         self._contact_on = "contact" in effects
         self._rolling_on = "rolling" in effects and self._contact_on
 
         # -- time step: no ball moves more than step_fraction r_min per step
         self.top_speed = expected_impact_speed(scene, balls)
-        self.dt_auto = min(opt["step_fraction"] * r_min / self.top_speed, scene.frame_dt)
+        self.drag_time = drag_relaxation_time(scene, balls, self.top_speed)
+        self.dt_auto = min(opt["step_fraction"] * r_min / self.top_speed, scene.frame_dt,
+                           DRAG_STEP_FRACTION * self.drag_time)
         dt_limit = MAX_STEP_FRACTION * r_min / self.top_speed
         if dt is not None and dt > dt_limit:
             raise TimeStepError(
                 f"dt {dt:.4g} s is above the tunnelling limit {dt_limit:.4g} s of backend 'pymunk' for this scene "
                 f"(allowed: 0 < dt <= {MAX_STEP_FRACTION} r_min / v_max = {MAX_STEP_FRACTION} x {r_min:.4g} m / "
                 f"{self.top_speed:.4g} m/s; pymunk has no swept collision)")
+        if dt is not None and dt > MAX_DRAG_FRACTION * self.drag_time:
+            raise TimeStepError(
+                f"dt {dt:.4g} s is above the drag limit {MAX_DRAG_FRACTION * self.drag_time:.4g} s of backend 'pymunk' "
+                f"for this scene (allowed: 0 < dt <= {MAX_DRAG_FRACTION} tau_d, tau_d = {self.drag_time:.4g} s the "
+                "relaxation time of the balls' velocity under drag: explicit drag is unstable beyond 2 tau_d)")
         self._dt = float(dt) if dt is not None else self.dt_auto
         self._sub = int(opt["substeps"])
         self._h = self._dt / self._sub  # one pymunk step
@@ -187,6 +252,7 @@ class PymunkBackend(Backend):
         mats = scene.materials
         ball_mats = sorted({int(m) for m in self.mat})
         wall_mats = sorted({int(m) for m in geom.material})
+        part_mats = sorted({int(m) for m in self.scene_parts.material}) if self.scene_parts is not None else []
         friction_on = "friction" in effects
         e_pairs, mu_pairs = {}, {}
         for a in ball_mats:
@@ -199,30 +265,49 @@ class PymunkBackend(Backend):
                 p = scene.pair(mats[a].name, mats[w].name)
                 e_pairs[("b", a), ("w", w)] = p.restitution
                 mu_pairs[("b", a), ("w", w)] = p.friction if friction_on else 0.0
+            for q in part_mats:
+                p = scene.pair(mats[a].name, mats[q].name)
+                e_pairs[("b", a), ("p", q)] = p.restitution
+                mu_pairs[("b", a), ("p", q)] = p.friction if friction_on else 0.0
+        for q in part_mats:  # parts against walls and each other
+            for other in [("w", w) for w in wall_mats] + [("p", q2) for q2 in part_mats if q2 >= q]:
+                p = scene.pair(mats[q].name, mats[other[1]].name)
+                e_pairs[("p", q), other] = p.restitution
+                mu_pairs[("p", q), other] = p.friction if friction_on else 0.0
         self.elasticity, e_miss = fit_products(e_pairs)
         self.friction, mu_miss = fit_products(mu_pairs)
         self.mu_r = np.array([[scene.pair(a.name, b.name).rolling_friction for b in mats] for a in mats]).reshape(
             len(mats), len(mats))
 
         def ctype(key) -> int:
-            return 1 + key[1] + (len(mats) if key[0] == "w" else 0)
+            return 1 + key[1] + len(mats) * {"b": 0, "w": 1, "p": 2}[key[0]]
 
         self.pair_handlers: dict[str, dict[str, float]] = {}
+        wet = _wet_restitution(scene, mats, e_pairs) if "drag" in effects and scene.drag.lubrication else None
         for p in sorted(set(e_miss) | set(mu_miss)):
             e_target, mu_target = e_pairs[p], mu_pairs[p]
             self.pair_handlers[f"{mats[p[0][1]].name}({p[0][0]})-{mats[p[1][1]].name}({p[1][0]})"] = {
                 "restitution": e_target, "friction": mu_target}
 
             def pre_solve(arbiter, space_, data, e=e_target, mu=mu_target):
-                arbiter.restitution = e
+                arbiter.restitution = wet(arbiter) if wet is not None and arbiter.is_first_contact else e
                 arbiter.friction = mu
 
             space.on_collision(ctype(p[0]), ctype(p[1]), pre_solve=pre_solve)
+        if wet is not None:  # every other pair: the restitution of the step a contact begins in (docstring)
+            def begin(arbiter, space_, data):
+                arbiter.restitution = wet(arbiter)
 
-        # -- balls, then the chamber (batch records follow this order)
+            space.on_collision(None, None, begin=begin)
+
+        # -- balls, then the chamber (batch records follow this order); with added mass the bodies
+        # carry the inertial mass m + m_a (drumsim.effects.drag), as on the Hertz backend
+        from .field_kernels import added_masses
+
+        self.m_inertial = balls.masses.astype(float) + added_masses(scene, self.r)
         self.bodies = []
         for k in range(n):
-            body = pymunk.Body(float(balls.masses[k]), float(balls.inertias[k]))  # I = 2/5 m r^2
+            body = pymunk.Body(float(self.m_inertial[k]), float(balls.inertias[k]))  # I = 2/5 m r^2
             body.position = tuple(balls.positions[k])
             body.velocity = tuple(balls.velocities[k])
             body.angular_velocity = float(balls.spins[k])
@@ -248,9 +333,11 @@ class PymunkBackend(Backend):
                 self.elasticity[key], self.friction[key], ctype(key))
         space.add(self.chamber, *(s for s, _ in shapes))
         self.n_shapes_chamber = len(shapes)
+        self._add_parts(pymunk, ctype)
 
         # -- batch buffers and id -> index (0..N-1 balls, N the chamber)
-        ids = np.array([b.id for b in self.bodies] + [self.chamber.id], dtype=np.uint64)
+        ids = np.array([b.id for b in self.bodies] + [self.chamber.id] + [b.id for b in self._part_bodies_in_order],
+                       dtype=np.uint64)
         B, A = batch.BodyFields, batch.ArbiterFields
         check = batch.Buffer()
         batch.get_space_bodies(space, B.BODY_ID, check)
@@ -271,25 +358,33 @@ class PymunkBackend(Backend):
             # per step: the bodies' state for the momentum balance; of the arbiters, the bodies,
             # the first-contact flag and the normal (which surface), and the impulse only for rolling
             self._state_fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+            if self.scene_parts is not None:
+                self._state_fields |= B.ANGLE
             lay = batch.get_body_layout(self._state_fields)
+            self._angle_col = lay[B.ANGLE][0] if self.scene_parts is not None else 0
             self._scols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
             self._sstride = lay.float_stride
             self._arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
-            if self._rolling_on:
+            if self._rolling_on or self.scene_parts is not None:
                 self._arb_fields |= A.TOTAL_IMPULSE
+            if self.scene_parts is not None:
+                self._arb_fields |= A.CONTACT_COUNT | A.POINT_A_1 | A.POINT_B_1 | A.POINT_A_2 | A.POINT_B_2
             lay = batch.get_arbiter_layout(self._arb_fields)
             self._istride, self._fstride = lay.int_stride, lay.float_stride
             self._acols = (lay[A.BODY_A_ID][0], lay[A.BODY_B_ID][0], lay[A.IS_FIRST_CONTACT][0], lay[A.NORMAL][0],
-                           lay[A.TOTAL_IMPULSE][0] if self._rolling_on else 0)
+                           lay[A.TOTAL_IMPULSE][0] if (self._rolling_on or self.scene_parts is not None) else 0)
+            if self.scene_parts is not None:
+                self._pcols = tuple(lay[f][0] for f in (A.CONTACT_COUNT, A.POINT_A_1, A.POINT_B_1, A.POINT_A_2,
+                                                        A.POINT_B_2))
             gx, gy = space.gravity
-            self._kern_balls = (balls.masses.astype(float), self.inertia, self.r, self.mat, float(gx), float(gy))
+            self._kern_balls = (self.m_inertial, self.inertia, self.r, self.mat, float(gx), float(gy))
             seg = np.ascontiguousarray(geom.segments, dtype=float).reshape(-1, 4)
             self._kern_geometry = (seg, segment_bounds(seg), np.ascontiguousarray(geom.concave, dtype=float),
                                    np.ascontiguousarray(geom.convex, dtype=float), geom.material.astype(np.int64),
                                    geom.surface_class.astype(np.int64), self.mu_r)
             self._chamber_id = np.uint64(self.chamber.id)
         self._buf_arb = batch.Buffer()
-        self._torque = np.zeros(n + 1)  # [N m], rolling torques for the next step (0 for the chamber)
+        self._torque = np.zeros(len(ids))  # [N m], rolling torques for the next step (0 for the chamber)
         self._buf_torque = batch.Buffer()
         self._buf_torque.set_float_buf(self._torque)
         self._torque_field = B.TORQUE
@@ -299,12 +394,157 @@ class PymunkBackend(Backend):
         self._imp_n = np.zeros(1, np.int64)
         self._ch = (float(off0[0]), float(off0[1]), float(m.angle(0.0)), 0.0, 0.0, 0.0)
 
+        self.ignored = self._ignored_stiffness(scene, balls)
+        if self.ignored:
+            import warnings
+
+            warnings.warn(self.ignored, stacklevel=3)
+
         self._time = 0.0
         self._steps = 0
         self._clock = 0  # steps since t = 0 (negative while settling)
         self._work = 0.0
         self._ang_impulse = 0.0
         self._pose_cache: tuple[int, np.ndarray] | None = None
+        self._fields = _FieldForces(self, geom) if any(e in effects for e in ("drag", "electrostatic", "magnetic")) \
+            else None
+        self._cost = np.zeros(6)  # CPU s of drag, electrostatic, magnetic, the pymunk step + its kernel, steps; count
+        self._pymunk_steps = 0
+
+    # -- rigid parts (drumsim.parts; kernel in pymunk_parts) -------------------------------------
+
+    def _add_parts(self, pymunk, ctype) -> None:
+        """A body per part after the chamber: free parts dynamic (their mass and inertia from the
+        outline, not pymunk's), then fixed ones kinematic, moved with the chamber."""
+        self._part_bodies: list = []  # scene order
+        self._part_bodies_in_order: list = []  # body order: free, then fixed
+        sp = self.scene_parts
+        if sp is None:
+            return
+        order = [p for p in range(sp.n) if sp.free[p]] + [p for p in range(sp.n) if not sp.free[p]]
+        self._part_row = np.zeros(sp.n, np.int64)
+        bodies = {}
+        for rank, p in enumerate(order):
+            if sp.free[p]:
+                body = pymunk.Body(float(sp.mass[p]), float(sp.inertia[p]))
+                body.velocity, body.angular_velocity = tuple(sp.velocity[p]), float(sp.spin[p])
+            else:
+                body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position, body.angle = tuple(sp.position[p]), float(sp.angle[p])
+            o = sp.outlines[p]
+            if o.round:
+                shape = pymunk.Circle(body, o.rho)
+            else:
+                shape = pymunk.Poly(body, [tuple(v) for v in o.inner], radius=o.rho)
+            key = ("p", int(sp.material[p]))
+            shape.elasticity, shape.friction, shape.collision_type = (
+                self.elasticity[key], self.friction[key], ctype(key))
+            shapes = [shape] if self._contact_on else []
+            self.space.add(body, *shapes)
+            bodies[p] = body
+            self._part_row[p] = self.n + 1 + rank
+        self._part_bodies = [bodies[p] for p in range(sp.n)]
+        self._part_bodies_in_order = [bodies[p] for p in order]
+        self._n_free = int(sp.free.sum())
+        self._prows = np.zeros((1024, 11))
+        self._prows_n = np.zeros(1, np.int64)
+        self._pcells = np.zeros((3, sp.n_cells, 2))
+
+    def _part_log(self):
+        from .part_kernels import Log
+
+        return Log(self._pcells, self._prows, self._prows_n, self.geometry.n_surfaces, np.zeros(1))
+
+    def _part_arbiters(self, ai, af, state, h: float, t: float):
+        """The arbiters that touch no part, after reducing those that do (pymunk_parts)."""
+        from .pymunk_parts import part_arbiters
+
+        sp = self.scene_parts
+        if len(self._prows) - self._prows_n[0] < 2 * len(ai):
+            self._prows = np.concatenate([self._prows, np.zeros((len(self._prows) + 2 * len(ai), 11))])
+        m, inertia, radii, mat, gx, gy = self._kern_balls
+        seg, bounds, conc, conv, _, _, mu_r = self._kern_geometry
+        keep, work, ang = part_arbiters(
+            ai, af, self._acols, self._pcols, self._id_table, self._chamber_id, state, self._scols, self._angle_col,
+            self._vel_prev, self.n, m, inertia, radii, mat, self._ch, h, t, self._rolling_on, mu_r, sp.inner, sp.start,
+            sp.rho, self._part_row, sp.free, sp.mass, sp.inertia, sp.material, sp.feature_start, sp.cell0, sp.ncell,
+            sp.feature_s0, sp.feature_length, seg, bounds, conc, conv, gx, gy, self._n_free, self._imp, self._imp_n,
+            self._part_log(), self._torque)
+        self._work += work
+        self._ang_impulse += ang
+        return ai[keep], af[keep]
+
+    def _place_fixed_parts(self, k: int, dt: float | None) -> None:
+        """Fixed parts at the chamber's analytic pose of step k: with ``dt``, by secant velocities
+        over the coming step (as the chamber); without, put there at rest."""
+        sp = self.scene_parts
+        if sp is None:
+            return
+        th, x, y = self._pose(k)
+        c, s = math.cos(th), math.sin(th)
+        for p in np.flatnonzero(~sp.free):
+            bx, by, a = sp.place[p]
+            target = (x + c * bx - s * by, y + s * bx + c * by)
+            body = self._part_bodies[p]
+            if dt is None:
+                body.position, body.angle = target, th + a
+                body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+            else:
+                pos = body.position
+                body.velocity = ((target[0] - pos.x) / dt, (target[1] - pos.y) / dt)
+                body.angular_velocity = (th + a - body.angle) / dt
+
+    def take_part_contacts(self):
+        from ..result import PartContacts
+
+        if self.scene_parts is None:
+            return PartContacts.empty(), np.zeros((3, 0, 2))
+        k = int(self._prows_n[0])
+        rows = self._prows[:k]
+        rows = rows[np.lexsort((rows[:, 9], rows[:, 4], rows[:, 2], rows[:, 1], rows[:, 0]))]
+        self._prows_n[0] = 0
+        cells = self._pcells.copy()
+        self._pcells[:] = 0.0
+        return PartContacts.from_rows(rows), cells
+
+    def _part_frame(self, rec: np.ndarray, cols) -> PartFrame | None:
+        """The parts from the bulk body read ``rec`` (all bodies), columns (angle, position, velocity, spin)."""
+        if self.scene_parts is None:
+            return None
+        o_a, o_p, o_v, o_w = cols
+        r = rec[self._part_row]
+        return PartFrame(r[:, o_p:o_p + 2].copy(), r[:, o_a].copy(), r[:, o_v:o_v + 2].copy(), r[:, o_w].copy())
+
+    def _ignored_stiffness(self, scene: Scene, balls: InitialBalls) -> str:
+        """A sentence if a scene property this backend ignores (the contact stiffness) would matter:
+        Hertz's overlap at the expected impact speed above STIFFNESS_MATTERS of the radius."""
+        from ..effects.contact import (effective_mass, effective_radius, hertz_contact_time, hertz_max_overlap,
+                                       hertz_stiffness)
+
+        if not self._contact_on or not balls.n:
+            return ""
+        mats, v = scene.materials, self.top_speed
+        worst = (0.0, "", 0.0, 0.0)
+        wall_mats = {int(m) for m in self.geometry.material}
+        for k in {int(balls.material[i]) for i in range(balls.n)}:
+            i = int(np.argmin(np.where(balls.material == k, balls.radii, np.inf)))
+            r, m = float(balls.radii[i]), float(balls.masses[i])
+            cases = [(mats[k].name, effective_mass(m, m), effective_radius(r, 1.0 / r), 2.0 * v, k)]
+            cases += [(mats[w].name, m, r, v, w) for w in wall_mats]
+            for other, m_star, r_star, speed, w in cases:
+                e_star = scene.pair(mats[k].name, mats[w].name).effective_modulus
+                if not math.isfinite(e_star):
+                    continue
+                ratio = hertz_max_overlap(m_star, hertz_stiffness(e_star, r_star), speed) / r
+                if ratio > worst[0]:
+                    worst = (ratio, f"'{mats[k].name}' balls against '{other}'", e_star,
+                             hertz_contact_time(m_star, r_star, e_star, speed))
+        if worst[0] <= STIFFNESS_MATTERS:
+            return ""
+        return (f"backend 'pymunk' ignores the contacts' stiffness (youngs_modulus: its contacts are rigid), "
+                f"but in this scene it matters: Hertz gives {worst[1]} overlaps of {worst[0]:.0%} of the radius "
+                f"(E* = {worst[2]:.3g} Pa) and contacts of {worst[3]:.3g} s at the expected {v:.3g} m/s; results "
+                "here do not change with the stiffness as they should: use backend='hertz'")
 
     # -- chamber shapes ----------------------------------------------------------------------
 
@@ -374,8 +614,14 @@ class PymunkBackend(Backend):
         self._time, self._steps, self._clock = 0.0, 0, 0
         self._work, self._ang_impulse = 0.0, 0.0
         self._imp_n[0] = 0
+        self._cost[:] = 0.0
+        if self._fields is not None:
+            self._fields.work = 0.0
         for body in self.bodies:  # ball angles count from t = 0
             body.angle = 0.0
+        if self.scene_parts is not None:
+            self._prows_n[0] = 0
+            self._pcells[:] = 0.0
 
     def advance(self, t_end: float) -> None:
         target = int(math.ceil(t_end / self._dt - 1e-9))
@@ -395,7 +641,8 @@ class PymunkBackend(Backend):
         buf = self._buf_bodies
         buf.clear()
         b.get_space_bodies(self.space, self._all_fields, buf)
-        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n + 1, -1)[: self.n]
+        every = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._layout_all.float_stride)
+        rec = every[: self.n]
         lay, B = self._layout_all, b.BodyFields
         o_a, o_p, o_v, o_w = (lay[B.ANGLE][0], lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
         m, t = self.scene.motion, self._time
@@ -405,12 +652,14 @@ class PymunkBackend(Backend):
             chamber_angle=float(m.angle(t)), chamber_offset=np.asarray(m.offset(t), dtype=float).copy(),
             chamber_angular_velocity=float(m.angular_velocity(t)),
             chamber_velocity=np.asarray(m.velocity(t), dtype=float).copy(),
-            chamber_work=self._work, chamber_angular_impulse=self._ang_impulse)
+            chamber_work=self._work, chamber_angular_impulse=self._ang_impulse,
+            effect_work=self._fields.work if self._fields is not None else math.nan,
+            parts=self._part_frame(every, (o_a, o_p, o_v, o_w)))
 
     def time_step_bounds(self) -> tuple[dict[str, float], float]:
         """The steps [s] each bound allows (the automatic dt is the smallest) and the top speed [m/s]
         the travel bound was taken at (:func:`drumsim.plan`)."""
-        r_min = float(self.r.min())
+        r_min = self._r_min
         frac = self.option_values["step_fraction"]
         return ({f"travel per step: {frac:g} r_min at {self.top_speed:.3g} m/s": frac * r_min / self.top_speed,
                  "frame interval": self.scene.frame_dt}, self.top_speed)
@@ -438,7 +687,7 @@ class PymunkBackend(Backend):
             "pymunk_version": self._pm.version,
             "dt_auto": self.dt_auto,
             "top_speed": self.top_speed,
-            "dt_limit": MAX_STEP_FRACTION * float(self.r.min()) / self.top_speed,
+            "dt_limit": MAX_STEP_FRACTION * self._r_min / self.top_speed,
             "pymunk_dt": self._h,
             "substeps": self._sub,
             "iterations": sp.iterations,
@@ -451,28 +700,80 @@ class PymunkBackend(Backend):
             "solver": self.option_values["solver"],
             "wall_segments": self.n_wall_segments,
             "wall_sagitta": self.sagitta,
-            "wall_sagitta_over_r_min": self.sagitta / float(self.r.min()) if self.n else 0.0,
+            "wall_sagitta_over_r_min": self.sagitta / self._r_min if self.n else 0.0,
             "wall_deviation": self.wall_deviation,
-            "wall_thickness": self.option_values["wall_thickness"] * float(self.r.min()),
+            "wall_thickness": self.option_values["wall_thickness"] * self._r_min,
             "chamber_shapes": self.n_shapes_chamber,
             "ball_inertia": "2/5 m r^2 (sphere)",
             "shape_elasticity": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.elasticity.items()},
             "shape_friction": {f"{self.scene.materials[k[1]].name}({k[0]})": v for k, v in self.friction.items()},
             "pair_handlers": self.pair_handlers,
+            **self._cost_meta(),
+            **(self._fields.fk.terms_meta(self.scene, self.balls, *self._fields.terms) if self._fields is not None
+               else {}),
+            "ignored": self.ignored or None,
         }
 
+    def _cost_meta(self) -> dict[str, Any]:
+        """The effects the step evaluated and the share of its CPU time each took (every
+        TIMING_STRIDE-th pymunk step timed)."""
+        ran = [e for e in self.scene.effects if e in self.supported_effects]
+        c = self._cost
+        out: dict[str, Any] = {"effects_ran": ran, "effect_cost_steps": int(c[5])}
+        if c[4] <= 0.0:
+            return out
+        share = {name: float(c[slot] / c[4]) for slot, name in enumerate(("drag", "electrostatic", "magnetic"))
+                 if name in ran}
+        share["contact"] = float(c[3] / c[4])
+        share["other"] = max(0.0, 1.0 - sum(share.values()))
+        out["effect_cost"] = share
+        out["effect_cost_note"] = ("share of the CPU time of a step (every %d-th pymunk step timed): contact is "
+                                   "pymunk's step and the adapter's kernel (gravity, contact, friction, rolling); "
+                                   "other: the adapter's remaining Python" % TIMING_STRIDE)
+        return out
+
+    def health_advice(self, breach) -> str:
+        """What would help this backend past a health breach (:mod:`drumsim.health`)."""
+        opt = self.option_values
+        step = (f"a smaller step: option step_fraction {opt['step_fraction']:g} -> {0.5 * opt['step_fraction']:g} "
+                f"(dt {self._dt:.3g} s), or substeps = {2 * opt['substeps']}")
+        if breach.kind == "energy":
+            return (f"more solver iterations: option iterations {opt['iterations']} -> {4 * opt['iterations']} (the "
+                    f"impulse solver stops short of converging in stacks and makes energy), or {step}")
+        if breach.kind == "containment":
+            return f"{step}, or a thicker wall: wall_thickness {opt['wall_thickness']:g} -> {2 * opt['wall_thickness']:g}"
+        if breach.kind == "overlap":
+            return f"{step}, or more iterations ({opt['iterations']} -> {4 * opt['iterations']})"
+        return f"{step}; if the scene's masses or speeds are extreme, check them"
+
     def state(self) -> dict[str, np.ndarray]:
-        """Ball and chamber state and counters; pymunk's cached (warm-start) impulses are not kept,
-        so a resumed run agrees with an uninterrupted one only to solver tolerance."""
+        """Ball and chamber state and counters. pymunk's cached contacts (the solver's warm-start
+        impulses) are not in its public API and are not kept, so a resumed run takes its first
+        steps without warm start and agrees with an uninterrupted one to the solver's tolerance,
+        then diverges as any granular flow does (the closing note of issue 17 measures it; pymunk's
+        own Space.copy() also diverges from its original from the second step)."""
         f = self.frame()
         return {
             "positions": f.positions, "velocities": f.velocities, "angles": f.angles, "spins": f.spins,
             "chamber": np.array([self.chamber.position.x, self.chamber.position.y, self.chamber.angle]),
             "torque": self._torque.copy(),
             "clock": np.array([self._time, float(self._steps), float(self._clock), self._work, self._ang_impulse]),
+            **({"charges": self._fields.elec.q.copy()} if self._fields is not None and self._fields.elec is not None
+               else {}),
+            **({"effect_work": np.array([self._fields.work])} if self._fields is not None else {}),
+            **({} if self.scene_parts is None else {"parts": np.array(
+                [[*b.position, b.angle, *b.velocity, b.angular_velocity] for b in self._part_bodies])}),
         }
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
+        n = self.n
+        expect = {"positions": (n, 2), "velocities": (n, 2), "angles": (n,), "spins": (n,), "chamber": (3,),
+                  "torque": (n + 1,), "clock": (5,)}
+        for key, shape in expect.items():
+            if key not in state or np.shape(state[key]) != shape:
+                raise BackendError(f"backend 'pymunk': the state's {key} has shape "
+                                   f"{np.shape(state[key]) if key in state else 'none'}, this scene needs {shape} "
+                                   f"({n} balls): it is another scene's state")
         for k, body in enumerate(self.bodies):
             body.position = tuple(state["positions"][k])
             body.velocity = tuple(state["velocities"][k])
@@ -484,7 +785,13 @@ class PymunkBackend(Backend):
         t, steps, clock, work, ang = state["clock"]
         self._time, self._steps, self._clock = float(t), int(steps), int(clock)
         self._work, self._ang_impulse = float(work), float(ang)
+        for body, (x, y, a, vx, vy, w) in zip(self._part_bodies, state.get("parts", ())):
+            body.position, body.angle, body.velocity, body.angular_velocity = (x, y), a, (vx, vy), w
         self._vel_prev = self._read_velocities()
+        if self._fields is not None:
+            if "charges" in state and self._fields.elec is not None:
+                self._fields.elec.q[:] = state["charges"]  # in place: the electrostatic term holds it
+            self._fields.work = float(state["effect_work"][0]) if "effect_work" in state else 0.0
 
     # -- stepping ----------------------------------------------------------------------------
 
@@ -512,6 +819,7 @@ class PymunkBackend(Backend):
             vx, vy = (x1 - p.x) / dt, (y1 - p.y) / dt
             body.velocity = (vx, vy)
         self._ch = (x1, y1, th1, vx, vy, om)
+        self._place_fixed_parts(k_next, dt)
 
     def _hold_chamber(self, k: int) -> None:
         """Chamber at rest at the analytic pose of step k (settling; a static scene)."""
@@ -520,6 +828,7 @@ class PymunkBackend(Backend):
         body.position, body.angle = (x, y), th
         body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
         self._ch = (x, y, th, 0.0, 0.0, 0.0)
+        self._place_fixed_parts(k, None)
 
     def _read_velocities(self) -> np.ndarray:
         """(N + 1, 3) vx, vy, spin of the balls and the chamber."""
@@ -527,20 +836,28 @@ class PymunkBackend(Backend):
         buf.clear()
         b = self._batch.BodyFields
         self._batch.get_space_bodies(self.space, b.VELOCITY | b.ANGULAR_VELOCITY, buf)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n + 1, 3).copy()
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 3).copy()
 
     def _step(self, t_end: float) -> None:
         """One backend step: `substeps` pymunk steps, each reduced by the kernel. Written flat:
         its Python runs once per pymunk step."""
         space, batch, h, sub_n = self.space, self._batch, self._h, self._sub
-        kern, rolling = self._kern, self._rolling_on
+        kern, rolling, fields = self._kern, self._rolling_on, self._fields
         frombuffer, f64, u64 = np.frombuffer, np.float64, np.uint64
         bufb, bufa = self._buf_bodies, self._buf_arb
         for sub in range(sub_n):
+            self._pymunk_steps += 1
+            timed = self._pymunk_steps % TIMING_STRIDE == 0  # for meta['effect_cost']
+            c0 = time.process_time() if timed else 0.0
             if rolling:
                 batch.set_space_bodies(space, self._torque_field, self._buf_torque)
+            if fields is not None:  # the drag, electrostatic and magnetic forces of this step
+                fields.before(t_end - (sub_n - 1 - sub) * h, h, self._cost if timed else None)
+            c1 = time.process_time() if timed else 0.0
+            first_row = int(self._imp_n[0])
             space.step(h)
             if kern is None:
+                self._after_step(timed, c0, c1, h, first_row)
                 continue
             bufb.clear()
             batch.get_space_bodies(space, self._state_fields, bufb)
@@ -551,8 +868,117 @@ class PymunkBackend(Backend):
             af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
             if len(self._imp) - self._imp_n[0] < len(ai):
                 self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
+            if self.scene_parts is not None:
+                ai, af = self._part_arbiters(ai, af, state, h, t_end - (sub_n - 1 - sub) * h)
             work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
                              self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
                              t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
             self._work += work
             self._ang_impulse += ang
+            self._after_step(timed, c0, c1, h, first_row)
+
+    def _after_step(self, timed: bool, c0: float, c1: float, h: float, first_row: int) -> None:
+        """The fields' work and contact charging after a pymunk step; the step's CPU time if timed."""
+        c2 = time.process_time() if timed else 0.0
+        if self._fields is not None:
+            self._fields.after(h, first_row)
+        if timed:
+            self._cost[3] += c2 - c1
+            self._cost[4] += time.process_time() - c0
+            self._cost[5] += 1
+
+
+#: every 64th step is timed for the shares of step time in ``meta['effect_cost']``
+TIMING_STRIDE = 64
+
+
+class _FieldForces:
+    """The drag, electrostatic and magnetic forces of a pymunk run, through the Hertz backend's
+    compiled terms (:mod:`drumsim.backends.field_kernels`; module docstring, step 2), and their
+    work on the balls."""
+
+    def __init__(self, backend: PymunkBackend, geom) -> None:
+        from ..effects.drag import chamber_acceleration
+        from . import field_kernels as fk
+        from .hertz_kernels import Balls, Pose
+
+        self.backend, self.fk, self.Pose, self.chamber_acceleration = backend, fk, Pose, chamber_acceleration
+        sc, n = backend.scene, backend.n
+        gx, gy = backend.space.gravity
+        self.g = (float(gx), float(gy))
+        self.terms = fk.build_terms(sc, backend.balls, self.g, geom)
+        self.drag, self.elec, self.magn = self.terms
+        z2 = np.zeros((n, 2))
+        self.balls = Balls(z2.copy(), z2.copy(), np.zeros(n), np.zeros(n), z2.copy(), np.zeros(n), backend.r,
+                           backend.m_inertial, backend.inertia, backend.mat)
+        self.m_a = fk.added_masses(sc, backend.r)
+        self.moving = self.drag is not None and self.drag.moving
+        self.rotational = self.drag is not None and self.drag.rotational
+        self.n = n
+        self.work = 0.0
+        self.before_v = np.zeros((n, 3))
+        self.nb = len(backend._torque)  # every body: the balls, the chamber, rigid parts
+        self.forces = np.zeros((self.nb, 2))
+        self.torques = np.zeros(self.nb)
+        batch = backend._batch
+        self.buf_state, self.buf_force, self.buf_torque = batch.Buffer(), batch.Buffer(), batch.Buffer()
+        self.buf_force.set_float_buf(self.forces.ravel())
+        self.buf_torque.set_float_buf(self.torques)
+        B = batch.BodyFields
+        self.fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+        lay = batch.get_body_layout(self.fields)
+        self.cols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
+        self.pose = None
+
+    def _state(self) -> np.ndarray:
+        b = self.backend
+        self.buf_state.clear()
+        b._batch.get_space_bodies(b.space, self.fields, self.buf_state)
+        return np.frombuffer(self.buf_state.float_buf(), dtype=np.float64).reshape(self.nb, -1)[: self.n]
+
+    def before(self, t: float, h: float, cost: np.ndarray | None) -> None:
+        """Forces for the step of length h [s] ending at t [s] set on the bodies."""
+        b, fk, balls = self.backend, self.fk, self.balls
+        st = self._state()
+        op, ov, ow = self.cols
+        balls.v[:] = st[:, ov:ov + 2]
+        balls.w[:] = st[:, ow]
+        balls.x[:] = st[:, op:op + 2] + h * balls.v  # where the step moves them before it applies forces
+        self.before_v[:, :2], self.before_v[:, 2] = balls.v, balls.w
+        cx, cy, th, vx, vy, om = b._ch
+        al = ax = ay = 0.0
+        if self.moving:
+            a = self.chamber_acceleration(b.scene.motion, np.array([t]))
+            al, ax, ay = float(a[0][0]), float(a[1][0]), float(a[2][0])
+        pose = self.pose = self.Pose(math.cos(th), math.sin(th), cx, cy, om, vx, vy, al, ax, ay)
+        balls.acc[:] = 0.0
+        balls.alpha[:] = 0.0
+        for slot, term, call in ((0, self.drag, lambda: fk.drag_forces(balls, balls.v, balls.w, pose, self.drag, 0.0)),
+                                 (1, self.elec, lambda: fk.electric_forces(balls, balls.v, pose, self.elec, 0.0)),
+                                 (2, self.magn, lambda: fk.magnetic_forces(t, balls, balls.v, pose, self.magn, 0.0))):
+            if term is not None:
+                c = time.process_time() if cost is not None else 0.0
+                call()
+                if cost is not None:
+                    cost[slot] += time.process_time() - c
+        self.forces[: self.n] = balls.acc
+        b._batch.set_space_bodies(b.space, b._batch.BodyFields.FORCE, self.buf_force)
+        if self.rotational:
+            self.torques[:] = b._torque
+            self.torques[: self.n] += balls.alpha
+            b._batch.set_space_bodies(b.space, b._batch.BodyFields.TORQUE, self.buf_torque)
+        if b._kern is not None:  # the chamber's momentum balance (pymunk_kernels) must not count them as its own
+            b._vel_prev[: self.n, :2] += h * balls.acc / b.m_inertial[:, None]
+            b._vel_prev[: self.n, 2] += h * balls.alpha / b.inertia
+
+    def after(self, h: float, first_row: int) -> None:
+        """The step's work of the forces on the balls (with the step's mean velocities, so that
+        it is the kinetic energy they gave), and the charge the contacts begun in it exchanged."""
+        st = self._state()
+        _, ov, ow = self.cols
+        self.work += self.fk.step_work(self.balls.acc, self.balls.alpha, self.before_v, st[:, ov:ov + 2], st[:, ow],
+                                       self.m_a, self.g[0], self.g[1], h)
+        el = self.elec
+        if el is not None and el.charging:
+            b = self.backend
+            self.fk.charge_contacts(b._imp, first_row, int(b._imp_n[0]), self.balls, self.pose, el)
