@@ -244,19 +244,23 @@ def bin_balls(x, cell, max_cells):
         ymin = min(ymin, x[i, 1])
         xmax = max(xmax, x[i, 0])
         ymax = max(ymax, x[i, 1])
-    if n == 0:
-        xmin = ymin = xmax = ymax = 0.0
+    wx, wy = xmax - xmin, ymax - ymin
     side = cell
-    ncx = int((xmax - xmin) / side) + 3
-    ncy = int((ymax - ymin) / side) + 3
-    if ncx * ncy > max_cells:
-        side *= math.sqrt(ncx * ncy / max_cells)
-        ncx = int((xmax - xmin) / side) + 3
-        ncy = int((ymax - ymin) / side) + 3
+    if not (math.isfinite(wx) and math.isfinite(wy)):  # no balls, or a state gone non-finite (the
+        xmin = ymin = 0.0  # health check stops the run): one cell, all pairs
+        wx = wy = 0.0
+        side = np.inf
+    elif (wx / side + 3.0) * (wy / side + 3.0) > max_cells:  # in floats: no integer overflow
+        side *= math.sqrt((wx / side + 3.0) * (wy / side + 3.0) / max_cells)
+    ncx = int(wx / side) + 3
+    ncy = int(wy / side) + 3
     cid = np.empty(n, np.int64)
     cstart = np.zeros(ncx * ncy + 1, np.int64)
     for i in range(n):
-        c = (int((x[i, 1] - ymin) / side) + 1) * ncx + int((x[i, 0] - xmin) / side) + 1
+        # clamped: a non-finite coordinate lands in an edge cell instead of outside the grid
+        cx = min(max(int((x[i, 0] - xmin) / side), 0), ncx - 3) if math.isfinite(x[i, 0]) else 0
+        cy = min(max(int((x[i, 1] - ymin) / side), 0), ncy - 3) if math.isfinite(x[i, 1]) else 0
+        c = (cy + 1) * ncx + cx + 1
         cid[i] = c
         cstart[c + 1] += 1
     for c in range(ncx * ncy):
