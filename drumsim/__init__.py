@@ -16,7 +16,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from .errors import BackendError, DrumsimError, RecorderError, SceneError, TimeStepError
-from .materials import PRESETS, Material, PairOverride
+from .materials import PRESETS, Material, PairOverride, soften
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
 from .result import ImpactHistogram, Impacts, PartTallies, Result, load_result
 from .recorders import FrameRecorder, ImpactRecorder, PartTally
@@ -33,10 +33,10 @@ __all__ = [
     "Result", "Impacts", "ImpactHistogram", "PartTallies", "FrameRecorder", "ImpactRecorder", "PartTally",
     "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "FlatWall", "Ball",
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
-    "Revolution", "bed_fill_fraction",
+    "Revolution", "bed_fill_fraction", "soften",
     "BACKENDS", "available_backends", "get_backend",
     "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError",
-    "export_gif", "export_side_by_side_gif", "compare",
+    "export_gif", "export_side_by_side_gif", "compare", "accuracy_cost", "advise",
 ]
 
 #: Public names served from modules that are imported on first use (they pull in Pillow,
@@ -45,6 +45,8 @@ _LAZY = {
     "export_gif": ".render",
     "export_side_by_side_gif": ".render",
     "compare": ".comparison",  # not "compare.py": importing it would shadow the function
+    "accuracy_cost": ".accuracy",
+    "advise": ".accuracy",
 }
 
 

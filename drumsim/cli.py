@@ -1,4 +1,4 @@
-"""The command line: ``drumsim run``, ``drumsim scenes``, ``drumsim backends``, ``drumsim compare``."""
+"""The command line: ``drumsim run``, ``scenes``, ``backends``, ``compare``, ``accuracy``, ``advise``."""
 from __future__ import annotations
 
 import argparse
@@ -23,17 +23,24 @@ def _parse_options(pairs: list[str]) -> dict:
     return out
 
 
+def _run_options(args: argparse.Namespace) -> dict:
+    options = _parse_options(args.option or [])
+    if args.fidelity:
+        options["fidelity"] = args.fidelity
+    return options
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     import drumsim
 
     if args.plan:  # what the run would do, without running it
         print(drumsim.plan(args.scene, backend=args.backend, duration=args.duration, frame_dt=args.frame_dt,
-                           dt=args.dt, seed=args.seed, options=_parse_options(args.option or [])))
+                           dt=args.dt, seed=args.seed, options=_run_options(args)))
         return 0
 
     result = drumsim.run(args.scene, backend=args.backend, duration=args.duration, frame_dt=args.frame_dt,
                          dt=args.dt, seed=args.seed, progress=None if args.progress is None else args.progress,
-                         options=_parse_options(args.option), checkpoint=args.checkpoint, resume=args.resume)
+                         options=_run_options(args), checkpoint=args.checkpoint, resume=args.resume)
     print(result.summary())
     if args.out:
         print(f"saved      {result.save(args.out)}")
@@ -81,6 +88,55 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_tolerances(pairs: list[str]) -> dict[str, float]:
+    out = {}
+    for p in pairs or []:
+        key, sep, value = p.partition("=")
+        try:
+            out[key] = float(value.rstrip("%")) / (100.0 if value.endswith("%") else 1.0)
+        except ValueError:
+            sep = ""
+        if not sep or not key:
+            raise DrumsimError(f"--tolerance {p!r} must be QUANTITY=VALUE (degrees for angles, a fraction or "
+                               "a percentage for the rest, e.g. angle_of_repose=1 impact_energy_p90=10%)")
+    return out
+
+
+def _study_options(args: argparse.Namespace) -> dict:
+    return dict(seeds=tuple(range(args.seeds)), duration=args.duration, start=args.start, budget=args.budget,
+                runs=args.runs, progress=bool(args.progress))
+
+
+def _cmd_accuracy(args: argparse.Namespace) -> int:
+    from .accuracy import accuracy_cost
+
+    study = accuracy_cost(args.scene, quantities=args.quantities, out=args.out,
+                          command="drumsim accuracy " + shlex.join(args.argv), **_study_options(args))
+    print(study.summary())
+    print(f"report     {Path(args.out) / 'report.md'}")
+    return 0
+
+
+def _cmd_advise(args: argparse.Namespace) -> int:
+    from .accuracy import advise
+
+    tolerances = _parse_tolerances(args.tolerance)
+    if not tolerances:
+        raise DrumsimError("advise: give at least one --tolerance QUANTITY=VALUE")
+    options = {} if args.study else _study_options(args)
+    print(advise(args.scene, tolerances, study=args.study, for_duration=args.for_duration, **options))
+    return 0
+
+
+def _study_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=int, default=3, help="seeds per setting (0, 1, ...; at least 2)")
+    p.add_argument("--duration", type=float, help="simulated seconds per run (default: the scene's, or what the budget buys)")
+    p.add_argument("--start", type=float, help="start of the steady window [s] (default: after the start-up)")
+    p.add_argument("--budget", type=float, help="CPU seconds the study may take (sets the run length if no --duration)")
+    p.add_argument("--runs", help="keep every run in this folder, and read runs kept there instead of simulating")
+    p.add_argument("--progress", action="store_true", help="a progress bar over the runs")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="drumsim", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -93,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=float, help="time step [s] (default: automatic)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--option", action="append", metavar="NAME=VALUE", help="backend option, repeatable")
+    r.add_argument("--fidelity", help="a fidelity preset (drumsim.fidelity.FIDELITY): the backend's knobs, "
+                                      "chosen by what they guarantee")
     r.add_argument("--out", help="save the result to this .npz")
     r.add_argument("--gif", help="write a GIF of the motion to this path")
     r.add_argument("--checkpoint", help="write the result so far to this .npz now and then")
@@ -123,6 +181,24 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--progress", action="store_true", help="a progress bar per run")
     c.add_argument("--out", default="comparison", help="folder for report.md, report.json and plots")
     c.set_defaults(func=_cmd_compare)
+
+    a = sub.add_parser("accuracy", help="what accuracy costs: sweep both backends' fidelity knobs on a scene, "
+                                        "each setting's error and CPU cost against a converged reference")
+    a.add_argument("scene")
+    a.add_argument("--quantities", nargs="+", help="quantities to measure (default: the study's; a per-class "
+                                                   "stem such as impact_energy_p90 stands for every class)")
+    _study_arguments(a)
+    a.add_argument("--out", default="accuracy", help="folder for report.md, report.json and accuracy_cost.png")
+    a.set_defaults(func=_cmd_accuracy)
+
+    v = sub.add_parser("advise", help="the cheapest backend and setting meeting every tolerance, by a study")
+    v.add_argument("scene")
+    v.add_argument("--tolerance", action="append", metavar="QUANTITY=VALUE",
+                   help="repeatable: degrees for angles, a fraction or percentage for the rest (impact_energy_p90=10%%)")
+    v.add_argument("--study", help="a saved study (its folder or report.json); without it one is run now")
+    v.add_argument("--for-duration", type=float, help="the run the wall time is expected for [s] (default: the scene's)")
+    _study_arguments(v)
+    v.set_defaults(func=_cmd_advise)
     return p
 
 

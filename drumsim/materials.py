@@ -191,3 +191,30 @@ def preset(name: str) -> Material:
     except KeyError:
         raise SceneError(f"material '{name}' is not a preset (presets: {', '.join(sorted(PRESETS))}); "
                          "give a [materials.NAME] table instead") from None
+
+
+def soften(scene, factor: float, materials: tuple[str, ...] | None = None):
+    """``scene`` with every finite Young's modulus divided by ``factor`` (>= 1), a new scene.
+
+    The standard DEM trick for bulk flows (Lommen, Schott & Lodewijks, Particuology 12, 107
+    (2014); Malone & Xu, Powder Technol. 184, 189 (2008)): a Hertz contact lasts
+    t_c ~ (m*^2 / (R* E*^2 v))^(1/5), so a softer one lasts factor^(2/5) longer and the step it
+    allows grows alike, the Rayleigh bound as factor^(1/2), while the restitution, friction and
+    every dimensionless contact ratio (k_t / k_n, since G follows E through nu) are kept. What it
+    costs is overlap: the largest overlap of an impact, (5 m* v^2 / (4 N0))^(2/5), grows as
+    factor^(2/5) too, which :func:`drumsim.accuracy.softening_overlap` checks against a scene's
+    impact speeds. Rigid surfaces stay rigid. ``materials`` (names) limits the change to those;
+    the scene is renamed ``'<name> (E / factor)'``.
+    """
+    import dataclasses
+
+    if isinstance(factor, bool) or not isinstance(factor, numbers.Real) or not (math.isfinite(factor) and factor >= 1):
+        raise SceneError(f"soften: factor {factor!r} must be a finite number >= 1 (Young's modulus is divided by it)")
+    names = {m.name for m in scene.materials}
+    unknown = sorted(set(materials or ()) - names)
+    if unknown:
+        raise SceneError(f"soften: materials {', '.join(unknown)} are not in the scene ({', '.join(sorted(names))})")
+    chosen = names if materials is None else set(materials)
+    mats = tuple(dataclasses.replace(m, youngs_modulus=float(m.youngs_modulus) / factor)
+                 if m.name in chosen and not m.is_rigid else m for m in scene.materials)
+    return dataclasses.replace(scene, materials=mats, name=scene.name if factor == 1 else f"{scene.name} (E / {factor:g})")

@@ -1,0 +1,111 @@
+"""Fidelity settings: a backend, its knobs and a softening of the scene, and the named presets.
+
+A :class:`Setting` is what one row of the accuracy study (:mod:`drumsim.accuracy`) runs, and a
+preset of :data:`FIDELITY` is a setting per backend named by what it guarantees, as measured by
+that study on the bundled drums. ``drumsim.run(scene, backend, options={"fidelity": "preview"})``,
+``drumsim.plan(...)`` with the same options and ``drumsim run --fidelity preview`` resolve a preset
+through :func:`resolve` before the backend is built; a knob the preset sets may not be given again
+(the guarantee would no longer hold), other knobs may. A backend the preset has no setting for is
+refused with the backends that have one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import BackendError
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One way to run a scene: ``backend`` with ``options``, on the scene with every finite Young's
+    modulus divided by ``soften`` (:func:`drumsim.materials.soften`; 1: the real modulus)."""
+
+    label: str
+    backend: str
+    options: dict[str, Any] = field(default_factory=dict)
+    soften: float = 1.0
+    family: str = ""  # which knob this setting varies, for grouping in the study's plots
+
+    def scene(self, scene):
+        """The scene this setting runs (softened if it says so)."""
+        if self.soften == 1.0:
+            return scene
+        from .materials import soften
+
+        return soften(scene, self.soften)
+
+    def describe(self) -> str:
+        opts = ", ".join(f"{k}={v}" for k, v in self.options.items())
+        return (f"`{self.backend}`" + (f" with {opts}" if opts else "")
+                + (f", Young's modulus / {self.soften:g}" if self.soften != 1.0 else ""))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"label": self.label, "backend": self.backend, "options": dict(self.options), "soften": self.soften,
+                "family": self.family}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Setting":
+        return cls(d["label"], d["backend"], dict(d.get("options") or {}), float(d.get("soften", 1.0)),
+                   d.get("family", ""))
+
+
+@dataclass(frozen=True)
+class Fidelity:
+    """A named preset: per backend the setting that meets ``guarantee`` on the bundled drums."""
+
+    name: str
+    guarantee: str  # what it guarantees, on which scenes
+    settings: dict[str, Setting]  # backend name -> setting
+    cost: str = ""  # what it costs there, against the reference
+    evidence: str = ""  # the study that measured it
+
+
+#: The presets, chosen from the accuracy study of the bundled drums (comparisons/accuracy_cost/).
+FIDELITY: dict[str, Fidelity] = {}
+
+
+def _register(*presets: Fidelity) -> None:
+    for p in presets:
+        FIDELITY[p.name] = p
+
+
+def preset(name: str) -> Fidelity:
+    """The preset called ``name``; a clear error lists the others."""
+    if name not in FIDELITY:
+        raise BackendError(f"fidelity {name!r} is not a preset (presets: {', '.join(FIDELITY) or 'none'})")
+    return FIDELITY[name]
+
+
+def resolve(scene, backend: str, options: dict[str, Any] | None) -> tuple[Any, dict[str, Any] | None, str | None]:
+    """(scene, options, preset name) with ``options['fidelity']`` replaced by the preset's knobs for
+    ``backend`` and the scene softened as it says; without a fidelity option, as given."""
+    if not options or "fidelity" not in options:
+        return scene, options, None
+    options = dict(options)
+    name = options.pop("fidelity")
+    p = preset(name)
+    if backend not in p.settings:
+        raise BackendError(f"fidelity {name!r} has no setting for backend '{backend}' (it has: "
+                           f"{', '.join(p.settings)}): {p.guarantee}")
+    s = p.settings[backend]
+    clash = sorted(k for k in options if k in s.options and options[k] != s.options[k])
+    if clash:
+        raise BackendError(f"fidelity {name!r} sets {', '.join(f'{k} = {s.options[k]!r}' for k in clash)} "
+                           f"(given: {', '.join(f'{k} = {options[k]!r}' for k in clash)}); its guarantee holds "
+                           "only with its own values: drop those options or the preset")
+    return s.scene(scene), {**s.options, **options}, name
+
+
+def effective_key(setting: Setting, sim) -> tuple:
+    """What makes two settings the same run: the backend, the softening, the step actually taken
+    (to 4 significant digits) and the knobs that change the physics, read from a built backend
+    ``sim`` (so that two option sets capped to one step are one setting)."""
+    dt = float(f"{sim.dt:.4g}")
+    if setting.backend == "pymunk":
+        meta = sim.meta()
+        opts = {k: v for k, v in sim.option_values.items() if k not in ("step_fraction", "sagitta_fraction")}
+        return ("pymunk", setting.soften, dt, meta["wall_segments"], tuple(sorted(opts.items())))
+    if setting.backend == "hertz":
+        return ("hertz", setting.soften, dt)
+    return (setting.backend, setting.soften, dt, tuple(sorted(sim.option_values.items())))
