@@ -49,6 +49,7 @@ import numpy as np
 
 from .errors import DrumsimError
 from .fidelity import Setting, effective_key
+from .plan import _duration as _dur
 from .scene import Scene, load_scene
 
 #: The reference: hertz, the real modulus, 0.02 t_c at the expected impact speed (and 0.2 T_R).
@@ -290,6 +291,24 @@ class AccuracyStudy:
                 return r
         raise KeyError(label)
 
+    def find(self, setting: Setting) -> Row | None:
+        """The row that ran ``setting`` (by label, following merges), or None."""
+        label = self.merged.get(setting.label, setting.label)
+        try:
+            return self.row(label)
+        except KeyError:
+            return None
+
+    def expand(self, tolerances: dict[str, float]) -> dict[str, float]:
+        """Tolerances by quantity name: a per-class stem stands for each class the study measured."""
+        out = {}
+        for stem, t in tolerances.items():
+            stem = stem[:-2] if stem.endswith("_*") else stem
+            for n in self.quantities:
+                if n == stem or (n.startswith(stem + "_ball_") and stem not in self.quantities):
+                    out[n] = float(t)
+        return out
+
     def pareto(self, name: str) -> list[Row]:
         """The rows on the front of cost against the error bound in ``name``, cheapest first: each
         is cheaper than every row with a smaller bound (so along it, more cost always buys less error)."""
@@ -521,7 +540,7 @@ def estimate_cpu(scene: Scene, settings: list[Setting], seeds: int, duration: fl
 def accuracy_cost(scene: Scene | str | Path, quantities=None, budget: float | None = None, *,
                   seeds=(0, 1, 2), duration: float | None = None, start: float | None = None,
                   frame_dt: float | None = None, settings: list[Setting] | None = None,
-                  reference: Setting = REFERENCE, out: str | Path | None = None, runs: str | Path | None = None,
+                  reference: Setting | None = None, out: str | Path | None = None, runs: str | Path | None = None,
                   progress: bool = False, command: str = "") -> AccuracyStudy:
     """Sweep both backends' fidelity knobs on ``scene`` and measure each setting's error and cost.
 
@@ -531,7 +550,7 @@ def accuracy_cost(scene: Scene | str | Path, quantities=None, budget: float | No
     refused with the estimate. seeds: at least two (the reference's seed-to-seed error needs them).
     duration, start, frame_dt: simulated seconds per run after settling, the start of the steady
     window (default :func:`drumsim.metrics.steady_window`'s), seconds between frames. settings:
-    default :func:`default_settings`. runs: a folder that keeps each run (.npz) and is read
+    default :func:`default_settings`; reference: default :data:`REFERENCE`. runs: a folder that keeps each run (.npz) and is read
     instead of simulating again. out: write the report there.
     """
     from .comparison.quantities import QUANTITY
@@ -549,6 +568,7 @@ def accuracy_cost(scene: Scene | str | Path, quantities=None, budget: float | No
                            "standard error needs them)")
     names = expand_quantities(quantities or DEFAULT_QUANTITIES, scene)
     settings = list(default_settings() if settings is None else settings)
+    reference = REFERENCE if reference is None else reference
     labels = [s.label for s in [reference, *settings]]
     if len(set(labels)) != len(labels):
         raise DrumsimError(f"accuracy_cost: setting labels must be unique (got {labels})")
@@ -603,7 +623,8 @@ def accuracy_cost(scene: Scene | str | Path, quantities=None, budget: float | No
     warmed: set[str] = set()
 
     def one(s: Setting, seed: int):
-        path = folder / f"{_slug(s.label)}-seed{seed}.npz" if folder is not None else None
+        path = (folder / f"{_slug(s.label)}-{duration:g}s-{frame_dt or scene.frame_dt:g}-seed{seed}.npz"
+                if folder is not None else None)
         if path is not None and path.exists():
             res = load_result(path)
         else:
@@ -712,6 +733,8 @@ class Advice:
     settle: float  # s of settling before it
     undecided: list[tuple[str, dict[str, str]]] = field(default_factory=list)  # cheaper rows not decided
     study: str = ""  # where the study came from
+    study_duration: float = math.nan  # s per run of the study, after settling
+    study_start: float = math.nan  # s, start of the study's steady window
 
     @property
     def setting(self) -> Setting:
@@ -757,11 +780,12 @@ class Advice:
                       "evidence": self.evidence, "undecided": self.undecided, "study": self.study})
 
     def check(self, scene: Scene | str | Path, seeds=(100, 101, 102), duration: float | None = None,
-              start: float | None = None, study: AccuracyStudy | None = None) -> dict[str, dict[str, Any]]:
-        """Run the chosen setting again on other ``seeds`` and compare each quantity with the study's
-        reference: ``within`` when |difference| <= tolerance + t_0.975 SE, SE of the difference of the
-        fresh runs' mean and the reference's (the stated errors); the regime must be the reference's
-        on every fresh seed. Returns quantity -> difference, SE, error, within."""
+              start: float | None = None) -> dict[str, dict[str, Any]]:
+        """Run the chosen setting again on other ``seeds`` (for the study's duration and window unless
+        given) and compare each quantity with the study's reference: ``within`` when |difference| <=
+        tolerance + t_0.975 SE, SE of the difference of the fresh runs' mean and the reference's (the
+        stated errors); the regime must be the reference's on every fresh seed. Returns quantity ->
+        the fresh mean and SE, the reference's, the difference, its SE, the error and ``within``."""
         from .comparison import statistics as st
         from .comparison.quantities import QUANTITY
         from .comparison.runner import summarise
@@ -771,7 +795,8 @@ class Advice:
         if not isinstance(scene, Scene):
             scene = load_scene(scene)
         s = self.setting
-        duration = self.duration if duration is None else duration
+        duration = self.study_duration if duration is None else duration
+        start = self.study_start if start is None and math.isfinite(self.study_start) else start
         runs, first = [], None
         for seed in seeds:
             res = run(s.scene(scene), backend=s.backend, options=s.options, duration=duration, seed=seed,
@@ -805,16 +830,6 @@ def _tol_value(tol: float, e: dict[str, Any]) -> str:
     if e.get("unit"):
         return f"within {tol:g} {e['unit']}"
     return "the same" if e.get("name") == "regime" else f"within {tol:g}"
-
-
-def _dur(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "unknown"
-    if seconds < 120:
-        return f"{seconds:.3g} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.3g} min"
-    return f"{seconds / 3600:.3g} h"
 
 
 def advise(scene: Scene | str | Path, tolerances: dict[str, float], study: AccuracyStudy | str | Path | None = None,
@@ -870,7 +885,8 @@ def advise(scene: Scene | str | Path, tolerances: dict[str, float], study: Accur
                  and all(v is not None and v.verdict != st.NOT_GOOD for v in vs.values())]
     settle = scene.initial.settle_duration
     return Advice(scene.name, tol, pick, study.reference, evidence,
-                  scene.duration if for_duration is None else float(for_duration), settle, undecided, where)
+                  scene.duration if for_duration is None else float(for_duration), settle, undecided, where,
+                  study.duration, study.start)
 
 
 def _floor_text(e: QuantityError) -> str:

@@ -56,6 +56,7 @@ class Fidelity:
 
     name: str
     guarantee: str  # what it guarantees, on which scenes
+    tolerances: dict[str, float]  # the guarantee as the accuracy study's tolerances (quantity -> tolerance)
     settings: dict[str, Setting]  # backend name -> setting
     cost: str = ""  # what it costs there, against the reference
     evidence: str = ""  # the study that measured it

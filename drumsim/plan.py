@@ -108,6 +108,9 @@ def plan(scene: Any = None, backend: str = "hertz", duration: float | None = Non
     if dt is not None and not (dt > 0 and math.isfinite(dt)):
         raise TimeStepError(f"dt {dt} s must be > 0 and finite (or None: the backend's stable choice)")
     cls = get_backend(backend)
+    from .fidelity import resolve
+
+    scene, options, _ = resolve(scene, cls.name, options)
     check_scene(scene, cls)
     balls = initial_balls(scene, seed)
     sim = cls(scene, balls, dt=dt, options=options)

@@ -84,6 +84,9 @@ def run(
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     cls = get_backend(backend)
+    from .fidelity import resolve
+
+    scene, options, fidelity = resolve(scene, cls.name, options)  # options={"fidelity": NAME}: a preset
     check_scene(scene, cls)
     recorders = default_recorders(scene, cls) if recorders is None else list(recorders)
     frames_rec = [r for r in recorders if isinstance(r, FrameRecorder)]
@@ -152,7 +155,8 @@ def run(
     last_good: list = [None] if checkpoint is not None else []
     every = max(1, int(round((checkpoint_every or max(duration / 10, frame_dt)) / frame_dt)))
     meta_base = dict(backend=cls.name, seed=seed, duration=duration, frame_dt=frame_dt,
-                     dt_requested=dt is not None, options=sim.option_values)
+                     dt_requested=dt is not None, options=sim.option_values,
+                     fidelity=fidelity or (previous.meta.get("fidelity") if previous is not None else None))
 
     def finish(complete: bool, final: bool = True) -> Result:
         if final:

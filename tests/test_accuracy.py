@@ -254,7 +254,7 @@ def test_the_advisor_picks_the_cheapest_setting_that_meets_every_tolerance(tiny)
     assert advice.speedup > 1 and advice.expected_cpu_time == pytest.approx(advice.pick.cost * 1.2)
     assert "cheapest setting shown to meet" in str(advice)
     # rerun on other seeds, the pick meets its tolerances within the stated standard error
-    check = advice.check(scene, seeds=(7, 8), duration=1.0)
+    check = advice.check(scene, seeds=(7, 8))
     assert all(c["within"] for c in check.values()), check
 
 
@@ -283,3 +283,76 @@ def test_a_budget_too_small_is_refused_with_the_estimate(tiny):
     scene, _, _ = tiny
     with pytest.raises(DrumsimError, match="budget 1 CPU-s buys"):
         accuracy_cost(scene, quantities=["regime"], budget=1.0, seeds=(0, 1), settings=TINY_SETTINGS[:1])
+
+
+# --- fidelity presets ------------------------------------------------------------------------------
+
+
+def test_every_preset_has_a_guarantee_a_setting_and_its_evidence():
+    from drumsim.fidelity import FIDELITY
+
+    assert len(FIDELITY) >= 2
+    for p in FIDELITY.values():
+        assert p.guarantee and p.cost and p.evidence and p.tolerances and p.settings
+        for backend, s in p.settings.items():
+            assert s.backend == backend
+            drumsim.get_backend(backend).resolve_options(s.options)  # valid knobs
+
+
+def test_a_preset_resolves_to_its_knobs_and_softening(monkeypatch):
+    from drumsim import fidelity
+
+    preset = fidelity.Fidelity("test", "a test", {"regime": 0.0},
+                               {"hertz": accuracy.hertz_step(0.5, soften=10.0), "pymunk": accuracy.pymunk_setting(0.5, 2)},
+                               "cheap", "here")
+    monkeypatch.setitem(fidelity.FIDELITY, "test", preset)
+    scene = drumsim.load_scene("rolling")
+    soft, opts, name = fidelity.resolve(scene, "hertz", {"fidelity": "test", "chunk": 100})
+    assert name == "test" and opts == {"dt_fraction": 0.1, "rayleigh_fraction": 0.25, "chunk": 100}
+    assert soft == drumsim.soften(scene, 10.0)
+    same, opts, _ = fidelity.resolve(scene, "pymunk", {"fidelity": "test", "iterations": 2})
+    assert same is scene and opts == {"step_fraction": 0.5, "iterations": 2}
+    assert fidelity.resolve(scene, "hertz", {"chunk": 5}) == (scene, {"chunk": 5}, None)
+    with pytest.raises(drumsim.BackendError, match="fidelity 'test' sets iterations = 2"):
+        fidelity.resolve(scene, "pymunk", {"fidelity": "test", "iterations": 10})
+    with pytest.raises(drumsim.BackendError, match="fidelity 'nope' is not a preset"):
+        fidelity.resolve(scene, "pymunk", {"fidelity": "nope"})
+    monkeypatch.setitem(fidelity.FIDELITY, "hertz only", dataclasses.replace(preset, name="hertz only", settings={
+        "hertz": preset.settings["hertz"]}))
+    with pytest.raises(drumsim.BackendError, match="no setting for backend 'pymunk'"):
+        fidelity.resolve(scene, "pymunk", {"fidelity": "hertz only"})
+    # run and plan go through it: the plan's step is the preset's
+    plan = drumsim.plan(scene, backend="hertz", options={"fidelity": "test"}, calibrate=False)
+    direct = drumsim.plan(drumsim.soften(scene, 10.0), backend="hertz", options=preset.settings["hertz"].options,
+                          calibrate=False)
+    assert plan.dt == direct.dt
+
+
+def test_run_with_a_fidelity_preset_keeps_its_name(monkeypatch, tmp_path):
+    from drumsim import fidelity
+    from drumsim.cli import main
+
+    monkeypatch.setitem(fidelity.FIDELITY, "test", fidelity.Fidelity(
+        "test", "a test", {"regime": 0.0}, {"pymunk": accuracy.pymunk_setting(0.5, 2)}, "cheap", "here"))
+    scene = dataclasses.replace(drumsim.load_scene("rolling"), initial=drumsim.InitialState(settle_time=0.02))
+    r = drumsim.run(scene, backend="pymunk", duration=0.04, options={"fidelity": "test"}, progress=False)
+    assert r.meta["fidelity"] == "test" and r.meta["options"]["iterations"] == 2
+    path = tmp_path / "s.toml"
+    scene.to_toml(path)
+    assert main(["run", str(path), "--backend", "pymunk", "--duration", "0.04", "--fidelity", "test",
+                 "--no-progress"]) == 0
+
+
+def test_command_line_runs_a_study(tiny, monkeypatch, capsys):
+    """`drumsim accuracy` end to end, on two cheap pymunk settings of the tiny drum."""
+    from drumsim.cli import main
+
+    _, _, folder = tiny
+    monkeypatch.setattr(accuracy, "REFERENCE", accuracy.pymunk_setting(0.1, 10))
+    monkeypatch.setattr(accuracy, "default_settings", lambda: [accuracy.pymunk_setting(0.5, 2)])
+    out = folder / "cli"
+    assert main(["accuracy", str(folder / "tiny.toml"), "--seeds", "2", "--duration", "0.5", "--quantities",
+                 "regime", "impact_speed_p50", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "pymunk step 0.5, 2 it" in text and (out / "report.md").exists()
+    assert load_study(out).command.startswith("drumsim accuracy ")
