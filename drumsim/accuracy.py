@@ -48,16 +48,10 @@ from typing import Any
 import numpy as np
 
 from .errors import DrumsimError
-from .fidelity import Setting, effective_key
+from .fidelity import REFERENCE, Setting, effective_key, hertz_step, pymunk_setting
 from .plan import _duration as _dur
 from .scene import Scene, load_scene
 
-#: The reference: hertz, the real modulus, 0.02 t_c at the expected impact speed (and 0.2 T_R).
-REFERENCE = Setting("reference: hertz 0.02 t_c", "hertz", {"dt_fraction": 0.02, "rayleigh_fraction": 0.2},
-                    family="reference")
-
-#: hertz's stable limit (backends/hertz.py): dt <= min(0.2 t_c, 0.5 T_R).
-_STABLE = {"dt_fraction": 0.2, "rayleigh_fraction": 0.5}
 
 BULK = ("angle_of_repose", "com_lift_angle", "com_radius", "power_per_metre")
 PER_CLASS = ("impact_rate", "impact_speed_p50", "impact_speed_p90", "impact_energy_p50", "impact_energy_p90")
@@ -66,23 +60,6 @@ DEFAULT_QUANTITIES = BULK + tuple(f"{stem}_*" for stem in PER_CLASS) + ("regime"
 #: The tolerance of each quantity in the plain reading (absolute for angles, relative otherwise).
 READING_TOLERANCE = {"angle_of_repose": 1.0, "com_lift_angle": 1.0, "com_radius": 0.02, "power_per_metre": 0.05,
                      "impact_rate": 0.10, "impact_speed": 0.10, "impact_energy": 0.10, "regime": 0.0}
-
-
-def hertz_step(fraction: float, label: str | None = None, soften: float = 1.0) -> Setting:
-    """hertz at ``fraction`` of its stable limit min(0.2 t_c, 0.5 T_R) (each bound scaled alike)."""
-    opts = {k: v * fraction for k, v in _STABLE.items()}
-    what = f"{fraction:g} stable" if soften == 1 else f"E / {soften:g}, {fraction:g} stable"
-    return Setting(label or f"hertz {what}", "hertz", opts, soften, "softened" if soften != 1 else "step")
-
-
-def pymunk_setting(step: float, iterations: int, sagitta: float | None = None, family: str = "step x iterations"
-                   ) -> Setting:
-    opts: dict[str, Any] = {"step_fraction": step, "iterations": iterations}
-    label = f"pymunk step {step:g}, {iterations} it"
-    if sagitta is not None:
-        opts["sagitta_fraction"] = sagitta
-        label += f", sagitta {sagitta:g}"
-    return Setting(label, "pymunk", opts, family=family)
 
 
 def default_settings() -> list[Setting]:
@@ -526,13 +503,17 @@ def estimate_cpu(scene: Scene, settings: list[Setting], seeds: int, duration: fl
                  ) -> dict[str, float]:
     """Estimated CPU seconds of each setting's runs (label -> s), from :func:`drumsim.plan`'s
     short calibration of each (wall time of a loose bed: on a loaded machine an over-estimate,
-    for a dense bed an under-estimate of up to ~1.5x)."""
+    for a dense bed an under-estimate of up to ~1.5x); NaN for a setting that cannot run the scene."""
     from .plan import plan
 
     out = {}
     for s in settings:
-        p = plan(s.scene(scene), backend=s.backend, duration=duration, options=s.options,
-                 calibration_seconds=seconds)
+        try:
+            p = plan(s.scene(scene), backend=s.backend, duration=duration, options=s.options,
+                     calibration_seconds=seconds)
+        except DrumsimError:  # a setting that cannot run the scene (too soft): the study records why
+            out[s.label] = math.nan
+            continue
         out[s.label] = seeds * p.wall_time
     return out
 
@@ -596,7 +577,7 @@ def accuracy_cost(scene: Scene | str | Path, quantities=None, budget: float | No
         if budget is not None:
             per_second = estimate_cpu(scene, [s for s, _, _ in kept], len(seeds), 1.0)
             settle = scene.initial.settle_duration
-            rate = sum(per_second.values()) / (1.0 + settle)  # CPU s per simulated s, all runs
+            rate = float(np.nansum(list(per_second.values()))) / (1.0 + settle)  # CPU s per simulated s, all runs
             duration = budget / rate - settle
             shortest = (start if start is not None else 0.0) + 1.0
             if duration < shortest:
@@ -605,7 +586,7 @@ def accuracy_cost(scene: Scene | str | Path, quantities=None, budget: float | No
                                    f"{len(seeds)} seeds); the shortest useful run is {shortest:.3g} s, "
                                    f"~{rate * (shortest + settle):.3g} CPU-s")
     elif budget is not None:
-        est = sum(estimate_cpu(scene, [s for s, _, _ in kept], len(seeds), duration).values())
+        est = float(np.nansum(list(estimate_cpu(scene, [s for s, _, _ in kept], len(seeds), duration).values())))
         if est > budget:
             raise DrumsimError(f"accuracy_cost: the study would take ~{est:.4g} CPU-s (estimate), over the budget "
                                f"{budget:.4g} CPU-s: shorten duration {duration:g} s or give fewer seeds or settings")

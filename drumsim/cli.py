@@ -149,8 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=float, help="time step [s] (default: automatic)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--option", action="append", metavar="NAME=VALUE", help="backend option, repeatable")
-    r.add_argument("--fidelity", help="a fidelity preset (drumsim.fidelity.FIDELITY): the backend's knobs, "
-                                      "chosen by what they guarantee")
+    from .fidelity import FIDELITY
+
+    r.add_argument("--fidelity", help=f"a fidelity preset ({', '.join(FIDELITY)}; drumsim.fidelity.FIDELITY): the "
+                                      "backend's knobs, chosen by what they guarantee (README: Fidelity presets)")
     r.add_argument("--out", help="save the result to this .npz")
     r.add_argument("--gif", help="write a GIF of the motion to this path")
     r.add_argument("--checkpoint", help="write the result so far to this .npz now and then")

@@ -50,6 +50,31 @@ class Setting:
                    d.get("family", ""))
 
 
+#: The reference: hertz, the real modulus, 0.02 t_c at the expected impact speed (and 0.2 T_R).
+REFERENCE = Setting("reference: hertz 0.02 t_c", "hertz", {"dt_fraction": 0.02, "rayleigh_fraction": 0.2},
+                    family="reference")
+
+#: hertz's stable limit (backends/hertz.py): dt <= min(0.2 t_c, 0.5 T_R).
+_STABLE = {"dt_fraction": 0.2, "rayleigh_fraction": 0.5}
+
+
+def hertz_step(fraction: float, label: str | None = None, soften: float = 1.0) -> Setting:
+    """hertz at ``fraction`` of its stable limit min(0.2 t_c, 0.5 T_R) (each bound scaled alike)."""
+    opts = {k: v * fraction for k, v in _STABLE.items()}
+    what = f"{fraction:g} stable" if soften == 1 else f"E / {soften:g}, {fraction:g} stable"
+    return Setting(label or f"hertz {what}", "hertz", opts, soften, "softened" if soften != 1 else "step")
+
+
+def pymunk_setting(step: float, iterations: int, sagitta: float | None = None, family: str = "step x iterations"
+                   ) -> Setting:
+    opts: dict[str, Any] = {"step_fraction": step, "iterations": iterations}
+    label = f"pymunk step {step:g}, {iterations} it"
+    if sagitta is not None:
+        opts["sagitta_fraction"] = sagitta
+        label += f", sagitta {sagitta:g}"
+    return Setting(label, "pymunk", opts, family=family)
+
+
 @dataclass(frozen=True)
 class Fidelity:
     """A named preset: per backend the setting that meets ``guarantee`` on the bundled drums."""
@@ -62,13 +87,42 @@ class Fidelity:
     evidence: str = ""  # the study that measured it
 
 
-#: The presets, chosen from the accuracy study of the bundled drums (comparisons/accuracy_cost/).
+#: The presets, chosen from the accuracy study of the bundled drums (comparisons/accuracy_cost/):
+#: what each is *shown* to meet there (the study's verdict "good enough" on 2 seeds x a 2 s steady
+#: window, against the reference), not what it may also meet undecided at that run length.
 FIDELITY: dict[str, Fidelity] = {}
+_STUDY = "comparisons/accuracy_cost/report.md (rolling and cataracting, 2 seeds x 2 s windows)"
 
 
 def _register(*presets: Fidelity) -> None:
     for p in presets:
         FIDELITY[p.name] = p
+
+
+_register(
+    Fidelity("preview",
+             "the flow regime, seed by seed, and the median ball-ball impact speed within 10 % on the rolling and "
+             "cataracting drums; angle of repose and power within the study's noise there (0.5 deg +- 1.2, "
+             "2 % +- 3 % on rolling: not shown within 1 deg / 5 % at its length)",
+             {"regime": 0.0, "impact_speed_p50_ball_ball": 0.10},
+             {"pymunk": pymunk_setting(0.5, 2), "hertz": hertz_step(0.5, soften=10.0)},
+             "pymunk ~59x cheaper than the reference on rolling (0.51 CPU-s per simulated second); hertz with "
+             "E / 10 ~11x", _STUDY),
+    Fidelity("engineering",
+             "the regime, the bed's centre-of-mass radius within 2 %, ball-ball impact-speed median and p90 and "
+             "impact-energy median within 10 % on the rolling drum (ball-wall spectra: too few impacts in a short "
+             "study to decide)",
+             {"regime": 0.0, "com_radius": 0.02, "impact_speed_p50_ball_ball": 0.10,
+              "impact_speed_p90_ball_ball": 0.10, "impact_energy_p50_ball_ball": 0.10},
+             {"hertz": hertz_step(1.0), "pymunk": pymunk_setting(0.1, 10)},
+             "hertz at its stable limit ~7.5x cheaper than the reference on rolling (4.1 CPU-s per simulated "
+             "second); pymunk step 0.1 x 10 iterations ~11x", _STUDY),
+    Fidelity("reference",
+             "the converged reference of the accuracy study: hertz's default step (0.02 t_c at the expected impact "
+             "speed), which keeps an isolated impact's restitution within 1 % (comparisons/hertz_step_restitution.py)",
+             {}, {"hertz": REFERENCE},
+             "30 CPU-s per simulated second on rolling (320 balls)", _STUDY),
+)
 
 
 def preset(name: str) -> Fidelity:

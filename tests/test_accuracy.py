@@ -293,7 +293,10 @@ def test_every_preset_has_a_guarantee_a_setting_and_its_evidence():
 
     assert len(FIDELITY) >= 2
     for p in FIDELITY.values():
-        assert p.guarantee and p.cost and p.evidence and p.tolerances and p.settings
+        assert p.guarantee and p.cost and p.evidence and p.settings
+        # each guarantee is a set of the study's tolerances, but the reference's: it is the yardstick
+        assert p.tolerances or p.settings == {"hertz": accuracy.REFERENCE}
+        accuracy.expand_quantities(list(p.tolerances), drumsim.load_scene("rolling"))  # names the study knows
         for backend, s in p.settings.items():
             assert s.backend == backend
             drumsim.get_backend(backend).resolve_options(s.options)  # valid knobs
