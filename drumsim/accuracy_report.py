@@ -25,6 +25,11 @@ def _err(e) -> str:
     return f"{_fmt(e.error)} ± {_fmt(e.error_se)}"
 
 
+def _runs_cpu(study) -> float:
+    """CPU seconds of every run of the study (the reference's and each row's)."""
+    return math.fsum(c for r in [study.reference, *study.rows] for c in r.cpu)
+
+
 def markdown(study) -> str:
     from .accuracy import _reading_tolerance
 
@@ -36,7 +41,9 @@ def markdown(study) -> str:
     out += [f"Machine: {m.get('cpu', '?')}, {m.get('cores', '?')} cores, {m.get('platform', '')}, Python "
             f"{m.get('python', '')}, drumsim {m.get('drumsim', '')}; load average at the end "
             f"{', '.join(f'{x:.2g}' for x in m.get('load_average', []))} (the machine is shared: costs are CPU "
-            f"seconds, not wall). The study took {study.cpu_total / 3600:.2f} CPU-hours.", "",
+            f"seconds, not wall). Its runs took {_runs_cpu(study) / 60:.1f} CPU-min (each run's own CPU time, also when "
+            f"read back from saved runs); the invocation that wrote this report {study.cpu_total / 60:.1f} CPU-min (the runs "
+            "it made, and reading all of them).", "",
             f"Every setting ran on seeds {', '.join(map(str, study.seeds))} (the reference's: the same ball sizes and "
             f"start), {study.duration:g} s each after settling, the steady window from {study.start:.3g} s. The "
             "error of a quantity is the setting's mean over seeds less the reference's, with its standard error "

@@ -102,26 +102,27 @@ def _register(*presets: Fidelity) -> None:
 _register(
     Fidelity("preview",
              "the flow regime, seed by seed, and the median ball-ball impact speed within 10 % on the rolling and "
-             "cataracting drums; angle of repose and power within the study's noise there (0.5 deg +- 1.2, "
-             "2 % +- 3 % on rolling: not shown within 1 deg / 5 % at its length)",
+             "cataracting drums; angle of repose and power not shown within 1 deg / 5 % at the study's length "
+             "(on rolling pymunk's errors 0.5 +- 1.2 deg, 2 % +- 3 %: within the noise)",
              {"regime": 0.0, "impact_speed_p50_ball_ball": 0.10},
-             {"pymunk": pymunk_setting(0.5, 2), "hertz": hertz_step(0.5, soften=10.0)},
-             "pymunk ~59x cheaper than the reference on rolling (0.51 CPU-s per simulated second); hertz with "
-             "E / 10 ~11x", _STUDY),
+             {"pymunk": pymunk_setting(0.5, 2), "hertz": hertz_step(1.0)},
+             "pymunk 38-59x cheaper than the reference (0.51-0.55 CPU-s per simulated second); hertz has nothing "
+             "cheaper shown on both drums than its stable limit, 7.3-7.5x (E / 10 cannot run cataracting: overlaps "
+             "above 25 % of a radius)", _STUDY),
     Fidelity("engineering",
-             "the regime, the bed's centre-of-mass radius within 2 %, ball-ball impact-speed median and p90 and "
-             "impact-energy median within 10 % on the rolling drum (ball-wall spectra: too few impacts in a short "
-             "study to decide)",
-             {"regime": 0.0, "com_radius": 0.02, "impact_speed_p50_ball_ball": 0.10,
-              "impact_speed_p90_ball_ball": 0.10, "impact_energy_p50_ball_ball": 0.10},
+             "the regime and the ball-ball impact-speed median and p90 within 10 % on the rolling and cataracting "
+             "drums; with hertz also, on cataracting, power within 5 % and impact rates within 10 %, on rolling the "
+             "bed's centre-of-mass radius within 2 % (ball-wall spectra of the rolling drum: too few impacts in a "
+             "short study to decide)",
+             {"regime": 0.0, "impact_speed_p50_ball_ball": 0.10, "impact_speed_p90_ball_ball": 0.10},
              {"hertz": hertz_step(1.0), "pymunk": pymunk_setting(0.1, 10)},
-             "hertz at its stable limit ~7.5x cheaper than the reference on rolling (4.1 CPU-s per simulated "
-             "second); pymunk step 0.1 x 10 iterations ~11x", _STUDY),
+             "hertz at its stable limit (0.2 t_c, 0.5 T_R) 7.3-7.5x cheaper than the reference (4.1 CPU-s per "
+             "simulated second on rolling); pymunk step 0.1 x 10 iterations 9.4-11x", _STUDY),
     Fidelity("reference",
              "the converged reference of the accuracy study: hertz's default step (0.02 t_c at the expected impact "
              "speed), which keeps an isolated impact's restitution within 1 % (comparisons/hertz_step_restitution.py)",
              {}, {"hertz": REFERENCE},
-             "30 CPU-s per simulated second on rolling (320 balls)", _STUDY),
+             "21-30 CPU-s per simulated second on the cataracting and rolling drums (272 and 318 balls)", _STUDY),
 )
 
 
