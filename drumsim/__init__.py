@@ -15,7 +15,9 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .errors import BackendError, DrumsimError, RecorderError, SceneError, TimeStepError
+from .errors import (BackendError, BudgetError, DrumsimError, HealthError, RecorderError, ResultFileError, RunError,
+                     SceneError, TimeStepError)
+from .health import HealthLimits
 from .materials import PRESETS, Material, PairOverride, soften
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
 from .result import ImpactHistogram, Impacts, PartTallies, Result, load_result
@@ -35,8 +37,10 @@ __all__ = [
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
     "Revolution", "bed_fill_fraction", "soften",
     "BACKENDS", "available_backends", "get_backend",
-    "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError",
-    "export_gif", "export_side_by_side_gif", "compare", "accuracy_cost", "advise",
+    "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError", "RunError", "BudgetError",
+    "ResultFileError", "HealthError", "HealthLimits",
+    "export_gif", "export_side_by_side_gif", "render_frame", "compare", "sweep", "load_sweep", "accuracy_cost",
+    "advise",
 ]
 
 #: Public names served from modules that are imported on first use (they pull in Pillow,
@@ -44,7 +48,10 @@ __all__ = [
 _LAZY = {
     "export_gif": ".render",
     "export_side_by_side_gif": ".render",
+    "render_frame": ".render",
     "compare": ".comparison",  # not "compare.py": importing it would shadow the function
+    "sweep": ".sweeps",  # not "sweep.py", likewise
+    "load_sweep": ".sweeps",
     "accuracy_cost": ".accuracy",
     "advise": ".accuracy",
 }

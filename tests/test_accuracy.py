@@ -203,8 +203,11 @@ def test_the_study_gives_a_finite_table_of_distinct_settings(tiny):
                                 "impact_speed_p50_ball_wall", "regime"]
     assert study.merged == {"same step again": "hertz 1 stable"}
     run = [r for r in study.rows if not r.failed]
-    assert [r.label for r in study.rows if r.failed] == ["hertz E / 1000, 0.5 stable"]
+    # refused, each with why: E / 1000 before it runs (the overlap its impacts would reach), pymunk at
+    # step 0.5 x 2 iterations by the run's health monitor (its overlap on this soft drum, seed 0)
+    assert [r.label for r in study.rows if r.failed] == ["hertz E / 1000, 0.5 stable", "pymunk step 0.5, 2 it"]
     assert "overlap" in study.row("hertz E / 1000, 0.5 stable").failed
+    assert "run health" in study.row("pymunk step 0.5, 2 it").failed
     assert len({(r.setting.backend, r.setting.soften, round(r.dt, 12)) for r in run}) == len(run)
     for r in [study.reference, *run]:
         assert math.isfinite(r.cost) and r.cost > 0 and r.dt > 0 and len(r.cpu) == 2
