@@ -103,10 +103,11 @@ _register(
     Fidelity("preview",
              "the flow regime, seed by seed, and the median ball-ball impact speed within 10 % on the rolling and "
              "cataracting drums; angle of repose and power not shown within 1 deg / 5 % at the study's length "
-             "(on rolling pymunk's errors 0.5 +- 1.2 deg, 2 % +- 3 %: within the noise)",
+             "(on rolling pymunk's errors 0.2 +- 1.3 deg, 2 % +- 4 %: within the noise)",
              {"regime": 0.0, "impact_speed_p50_ball_ball": 0.10},
-             {"pymunk": pymunk_setting(0.5, 2), "hertz": hertz_step(1.0)},
-             "pymunk 38-59x cheaper than the reference (0.51-0.55 CPU-s per simulated second); hertz has nothing "
+             {"pymunk": pymunk_setting(0.5, 10), "hertz": hertz_step(1.0)},
+             "pymunk 39-52x cheaper than the reference (0.54-0.58 CPU-s per simulated second; with 2 iterations, "
+             "as cheap, the run's health monitor refuses some seeds of cataracting: overlaps above 25 %); hertz has nothing "
              "cheaper shown on both drums than its stable limit, 7.3-7.5x (E / 10 cannot run cataracting: overlaps "
              "above 25 % of a radius)", _STUDY),
     Fidelity("engineering",
