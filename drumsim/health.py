@@ -182,7 +182,16 @@ class HealthMonitor:
         self.species = balls.species
         self.contact = "contact" in scene.effects
         self.gravity = np.asarray(scene.gravity, float) if "gravity" in scene.effects else np.zeros(2)
-        self.base_scale = energy_scale(scene, balls.masses)
+        # free rigid parts are part of the load and of its energy (a fixed one is the chamber's)
+        self.part_masses = self.part_inertias = None
+        if scene.parts:
+            from .parts import scene_parts_arrays
+
+            sp = scene_parts_arrays(scene)
+            self.part_masses = np.where(sp.free, sp.mass, 0.0)
+            self.part_inertias = np.where(sp.free, sp.inertia, 0.0)
+        self.base_scale = energy_scale(scene, balls.masses if self.part_masses is None
+                                       else np.concatenate([balls.masses, self.part_masses]))
         self.ke_max = 0.0
         self.e0: float | None = None
         self.d_max = -math.inf
@@ -272,6 +281,10 @@ class HealthMonitor:
         from .result import ball_energies
 
         ke_t, ke_r, pe = ball_energies(self.masses, self.inertias, self.gravity, f.positions, f.velocities, f.spins)
+        if self.part_masses is not None and f.parts is not None:
+            pt, pr, pp = ball_energies(self.part_masses, self.part_inertias, self.gravity, f.parts.positions,
+                                       f.parts.velocities, f.parts.spins)
+            ke_t, ke_r, pe = ke_t + pt, ke_r + pr, pe + pp
         elastic = f.elastic_energy if np.isfinite(f.elastic_energy) else 0.0
         total = float(ke_t + ke_r + pe + elastic)
         if not math.isfinite(total):

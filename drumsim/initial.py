@@ -105,6 +105,27 @@ def initial_balls(scene: Scene, seed: int = 0) -> InitialBalls:
     )
 
 
+def part_clearance(scene: Scene, points: np.ndarray, reach: float = math.inf) -> np.ndarray:
+    """(N,) [m] smallest signed distance from the lab points (N, 2) to the outline of any rigid part
+    at its start, so that placement never puts a ball inside a part; inf without parts, and for a
+    point farther than ``reach`` [m] from every part's bounding circle."""
+    from .geometry import rounded_polygon_distance
+    from .parts import scene_parts_arrays
+
+    points = np.atleast_2d(np.asarray(points, float))
+    out = np.full(len(points), math.inf)
+    if not scene.parts:
+        return out
+    sp = scene_parts_arrays(scene)
+    for p in range(sp.n):
+        local = to_body_frame(points, float(sp.angle[p]), sp.position[p])
+        verts = sp.inner[sp.start[p]:sp.start[p + 1]]
+        near = np.hypot(local[:, 0], local[:, 1]) < sp.bound[p] + reach
+        for k in np.flatnonzero(near):
+            out[k] = min(out[k], rounded_polygon_distance(local[k, 0], local[k, 1], verts, float(sp.rho[p]))[0])
+    return out
+
+
 def _check_explicit_balls(scene: Scene, positions: np.ndarray, radii: np.ndarray) -> None:
     """Refuse hand-placed balls that start inside a surface, outside the chamber or inside each other
     (touching, overlap 0, is allowed)."""
@@ -119,6 +140,11 @@ def _check_explicit_balls(scene: Scene, positions: np.ndarray, radii: np.ndarray
         overlap = r - geom.clearance(*p)
         if overlap > 1e-9 * r:
             raise SceneError(f"{where}: overlaps a surface by {overlap:.3g} m (allowed: 0, touching)")
+    into_part = radii - part_clearance(scene, positions)
+    if (into_part > 1e-9 * radii).any():
+        k = int(np.argmax(into_part))
+        raise SceneError(f"initial.balls[{k}] at ({positions[k, 0]:.6g}, {positions[k, 1]:.6g}) m: overlaps a part by "
+                         f"{into_part[k]:.3g} m (allowed: 0, touching)")
     d = np.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=2)
     overlap = radii[:, None] + radii[None, :] - d - 1e-9 * radii[:, None]
     np.fill_diagonal(overlap, -1.0)
@@ -190,11 +216,12 @@ def placement_capacity(scene: Scene) -> int | None:
 def _free_sites(scene: Scene, geom: ChamberGeometry, r_max: float, spacing: float, clearance: float,
                 others: np.ndarray, other_radii: np.ndarray, angle0: float, offset0: np.ndarray) -> np.ndarray:
     """Lab-frame sites (P, 2) [m] of a lattice of ``spacing`` r_max inside the chamber, ``clearance``
-    r_max from every surface and ``clearance`` (r_max + r) from each ball already placed."""
+    r_max from every surface and rigid part and ``clearance`` (r_max + r) from each ball already placed."""
     sites = _lattice(scene.chamber.radius, spacing * r_max)
     sites = sites[geom.inside(sites)]
     sites = sites[geom.nearest(sites)[0] >= clearance * r_max]
     lab = to_lab_frame(sites, angle0, offset0)
+    lab = lab[part_clearance(scene, lab, 2.0 * r_max) >= clearance * r_max]  # never inside a rigid part
     if len(others) and len(lab):
         from scipy.spatial import cKDTree
 

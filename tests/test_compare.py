@@ -45,7 +45,8 @@ def test_a_backend_against_itself_is_good_enough(self_report):
     report, _ = self_report
     # the same backend with the same seeds is deterministic: every defined quantity agrees exactly
     determined = [c for c in report.comparisons if c.verdict != "undetermined"]
-    assert len(determined) >= len(QUANTITIES) // 2  # most quantities are defined even on 0.05 s
+    applicable = [c for c in report.comparisons if c.applicable]  # rolling has no parts: theirs do not apply
+    assert len(determined) >= len(applicable) // 2  # most quantities are defined even on 0.05 s
     for c in determined:
         assert c.difference == 0.0, c.name
         assert c.good_enough, c.name

@@ -521,6 +521,11 @@ def _free_area(chamber: Chamber) -> float:
     return area - sum(math.pi * o.radius ** 2 for o in chamber.obstacles)
 
 
+def _parts_area(scene) -> float:
+    """The bundled parts' area: rectangles with corners rounded to rho, w h - (4 - pi) rho^2."""
+    return sum(p.size[0] * p.size[1] - (4 - math.pi) * p.edge_radius ** 2 for p in scene.parts)
+
+
 def _mean_square(r: RadiusDistribution) -> float:
     if r.kind == "uniform":  # (1 / (b - a)) integral of r^2 from a to b
         return (r.high ** 3 - r.low ** 3) / (3 * (r.high - r.low))
@@ -537,7 +542,7 @@ def test_counts_from_fill_follow_the_documented_formula(name):
         if species.fill is None:
             assert n == species.count
             continue
-        exact = species.fill * _free_area(scene.chamber) * RANDOM_CLOSE_PACKING_2D / (math.pi * _mean_square(species.radius))
+        exact = species.fill * (_free_area(scene.chamber) - _parts_area(scene)) * RANDOM_CLOSE_PACKING_2D / (math.pi * _mean_square(species.radius))
         assert abs(n - exact) <= 0.5 and n >= 1
     assert len(initial_balls(scene).radii) == sum(counts) == scene.n_balls
 
