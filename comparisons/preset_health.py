@@ -2,10 +2,10 @@
 
 The accuracy study (comparisons/accuracy_cost.py) was made before the health monitor (issue 17)
 refused runs whose overlaps pass 25 % of a radius; this reruns each preset's non-reference settings
-(and pymunk 0.5 x 2, preview's former setting) on the study's seeds and fresh ones, at the study's
+(and pymunk at step 0.5 with 2 and 10 iterations, preview's former candidates) on the study's seeds and fresh ones, at the study's
 run lengths, and prints ok or the refusal per run.
 
-    python comparisons/preset_health.py                 # ~3 CPU-min
+    python comparisons/preset_health.py                 # ~4 CPU-min
 """
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ SEEDS = (0, 1, 100, 101)
 
 def main() -> None:
     settings = {s.label: s for p in FIDELITY.values() for s in p.settings.values() if s != REFERENCE}
-    settings.setdefault("pymunk step 0.5, 2 it", pymunk_setting(0.5, 2))
+    for it in (2, 10):
+        settings.setdefault(f"pymunk step 0.5, {it} it", pymunk_setting(0.5, it))
     warnings.simplefilter("ignore")  # pymunk's note that it ignores the contacts' stiffness
     for name, duration in DURATIONS.items():
         scene = drumsim.load_scene(name)

@@ -103,13 +103,13 @@ _register(
     Fidelity("preview",
              "the flow regime, seed by seed, and the median ball-ball impact speed within 10 % on the rolling and "
              "cataracting drums; angle of repose and power not shown within 1 deg / 5 % at the study's length "
-             "(on rolling pymunk's errors 0.2 +- 1.3 deg, 2 % +- 4 %: within the noise)",
+             "(on rolling pymunk's errors 0.7 +- 0.8 deg, 3 % +- 4 %: within the noise)",
              {"regime": 0.0, "impact_speed_p50_ball_ball": 0.10},
-             {"pymunk": pymunk_setting(0.5, 10), "hertz": hertz_step(1.0)},
-             "pymunk 39-52x cheaper than the reference (0.54-0.58 CPU-s per simulated second; with 2 iterations, "
-             "as cheap, the run's health monitor refuses some seeds of cataracting: overlaps above 25 %); hertz has nothing "
-             "cheaper shown on both drums than its stable limit, 7.3-7.5x (E / 10 cannot run cataracting: overlaps "
-             "above 25 % of a radius)", _STUDY),
+             {"pymunk": pymunk_setting(0.25, 5), "hertz": hertz_step(1.0)},
+             "pymunk 22-31x cheaper than the reference (0.93-1.06 CPU-s per simulated second; at step 0.5, 2x "
+             "cheaper again and as good in the study, the run's health monitor refuses some seeds of cataracting: "
+             "overlaps above 25 %); hertz has nothing cheaper shown on both drums than its stable limit, 7.3-7.5x "
+             "(E / 10 cannot run cataracting: overlaps above 25 % of a radius)", _STUDY),
     Fidelity("engineering",
              "the regime and the ball-ball impact-speed median and p90 within 10 % on the rolling and cataracting "
              "drums; with hertz also, on cataracting, power within 5 % and impact rates within 10 %, on rolling the "
