@@ -274,7 +274,7 @@ def ball_part_contacts(t, dt, b, v, w, pose, normal, fric, mur, parts, log):
                 con.bon[p, q] = 1
                 record_impact(imp, imp_n, t, i, plog.sid0 + p, 2, -vn, px, py)
                 _row(plog, t, p, i, MEDIA_PART, cell, s, -vn, abs(vt), mstar, px, py)
-            fn, ft = _hk.contact_force(con.bh, row, delta, vn, vt, rstar, mstar, a, c, normal, fric, dt)
+            fn, ft = _hk.contact_force(con.bh, row, delta, vn, vt, rstar, mstar, a, c, normal, fric, dt, False, None)
             plog.energy[0] += _hk.contact_energy(delta, con.bh[row, 0], rstar, a, c, normal, fric)
             fx, fy = fn * nx + ft * tx, fn * ny + ft * ty
             acc[i, 0] += fx
@@ -312,7 +312,7 @@ def _corner_force(t, dt, body, tables, plog, normal, fric, h, idx, p, delta, nx,
     _, _, _, _, feat, frac = rounded_polygon_distance(bx, by, verts, rho)
     cell, s = _cell_of(tables, p, feat, frac)
     a = body.mat[p]
-    fn, ft = _hk.contact_force(h, idx, delta, vn, vt, rstar, mstar, a, mat_other, normal, fric, dt)
+    fn, ft = _hk.contact_force(h, idx, delta, vn, vt, rstar, mstar, a, mat_other, normal, fric, dt, False, None)
     plog.energy[0] += _hk.contact_energy(delta, h[idx, 0], rstar, a, mat_other, normal, fric)
     plog.cells[kind, cell, 0] += fn * dt
     plog.cells[kind, cell, 1] += fn * abs(vt) * dt
