@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 from .errors import (BackendError, BudgetError, DrumsimError, HealthError, RecorderError, ResultFileError, RunError,
                      SceneError, TimeStepError)
 from .health import HealthLimits
-from .materials import PRESETS, Material, PairOverride
+from .materials import PRESETS, Material, PairOverride, soften
 from .motion import Motion, Oscillation, Revolution, Rotation, Vibration
 from .result import ImpactHistogram, Impacts, PartContacts, PartRecord, PartTallies, Result, load_result
 from .recorders import FrameRecorder, ImpactRecorder, PartRecorder, PartTally
@@ -36,11 +36,12 @@ __all__ = [
     "PartRecorder", "PartRecord", "PartContacts",
     "Scene", "Chamber", "Species", "RadiusDistribution", "Lifter", "Obstacle", "Part", "FlatWall", "Ball",
     "InitialState", "Material", "PairOverride", "PRESETS", "Motion", "Rotation", "Oscillation", "Vibration",
-    "Revolution", "bed_fill_fraction",
+    "Revolution", "bed_fill_fraction", "soften",
     "BACKENDS", "available_backends", "get_backend",
     "DrumsimError", "SceneError", "BackendError", "RecorderError", "TimeStepError", "RunError", "BudgetError",
     "ResultFileError", "HealthError", "HealthLimits",
-    "export_gif", "export_side_by_side_gif", "render_frame", "compare", "sweep", "load_sweep",
+    "export_gif", "export_side_by_side_gif", "render_frame", "compare", "sweep", "load_sweep", "accuracy_cost",
+    "advise",
 ]
 
 #: Public names served from modules that are imported on first use (they pull in Pillow,
@@ -52,6 +53,8 @@ _LAZY = {
     "compare": ".comparison",  # not "compare.py": importing it would shadow the function
     "sweep": ".sweeps",  # not "sweep.py", likewise
     "load_sweep": ".sweeps",
+    "accuracy_cost": ".accuracy",
+    "advise": ".accuracy",
 }
 
 

@@ -136,6 +136,9 @@ def plan(scene: Any = None, backend: str = "hertz", duration: float | None = Non
     if dt is not None and not (dt > 0 and math.isfinite(dt)):
         raise TimeStepError(f"dt {dt} s must be > 0 and finite (or None: the backend's stable choice)")
     cls = get_backend(backend)
+    from .fidelity import resolve
+
+    scene, options, _ = resolve(scene, cls.name, options)
     check_scene(scene, cls)
     check_budget(cls.name, balls=scene.n_balls, allow_long=allow_long)
     balls = initial_balls(scene, seed)
