@@ -90,3 +90,29 @@ def test_threads_give_the_one_thread_run_bit_for_bit():
     one = bed(duration=0.004, threads=1)
     for threads in (2, 3):  # 3: more chunks than numba has threads (2 on the test machines)
         assert_bit_identical(bed(duration=0.004, threads=threads), one)
+
+
+def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
+    """``Pairs.k`` (computed at each rebuild and kernel call, read by every contact) against the
+    plain effect functions for the pair's balls, after renumberings have moved the balls."""
+    from drumsim.backends.hertz import HertzBackend
+    from drumsim.effects.contact import damping_coefficient, effective_mass, effective_radius, hertz_stiffness
+    from drumsim.initial import initial_balls
+
+    scene = drumsim.load_scene("hexagonal_barrel")
+    scene = dataclasses.replace(scene, initial=drumsim.InitialState(settle_time=0.01))
+    sim = HertzBackend(scene, initial_balls(scene, seed=0), options={"sort_every": 1})
+    sim.settle(scene.initial.settle_duration)
+    sim.advance(0.01)
+    assert sim.counters[2] >= 2  # renumbered
+    start, nbj, got = sim.nb_start, sim.nb_j, sim.nb_k
+    rows = [(i, int(nbj[q]), q) for i in range(len(start) - 1) for q in range(start[i], start[i + 1])]
+    assert len(rows) > 100
+    for i, j, q in rows:
+        a, b = sim.mat[i], sim.mat[j]
+        rstar = effective_radius(sim.r[i], 1.0 / sim.r[j])
+        mstar = effective_mass(sim.m[i], sim.m[j])
+        n0 = hertz_stiffness(sim.estar[a, b], rstar)
+        ieff = sim.inertia[i] * sim.inertia[j] / (sim.inertia[i] + sim.inertia[j])
+        want = [rstar, mstar, n0, damping_coefficient(sim.gamma[a, b], mstar, n0), ieff]
+        np.testing.assert_allclose(got[q], want, rtol=1e-14, err_msg=f"pair {i}-{j}")

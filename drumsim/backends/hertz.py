@@ -307,6 +307,7 @@ class HertzBackend(Backend):
         self.nb_j = np.zeros(cap, np.int64)
         self.nb_h = np.zeros((cap, self._h))
         self.nb_on = np.zeros(cap, np.uint8)
+        self.nb_k = np.zeros((cap, kern.PAIR_CONSTANTS))  # the pairs' constants: the kernels fill it
         kw = max(1, min(geom.n_surfaces, 4))
         self.wc_n = np.zeros(n, np.int64)
         self.wc_s = np.zeros((n, kw), np.int64)
@@ -648,7 +649,9 @@ class HertzBackend(Backend):
         return self._k.Friction(self.gstar, self.mu) if self._friction_on else None
 
     def _pairs(self):
-        return self._k.Pairs(self.nb_start, self.nb_j, self.nb_h, self.nb_on)
+        if len(self.nb_k) != len(self.nb_j):  # grown or restored: each kernel call fills it from the list
+            self.nb_k = np.zeros((len(self.nb_j), self._k.PAIR_CONSTANTS))
+        return self._k.Pairs(self.nb_start, self.nb_j, self.nb_h, self.nb_on, self.nb_k)
 
     def _walls(self):
         return self._k.Walls(self.seg, self.conc, self.conv, self.surf_mat, self.surf_class,
@@ -681,7 +684,7 @@ class HertzBackend(Backend):
         n = len(self.x)
         if self._spare is None or len(self._spare.j) != cap:
             self._spare = k.Pairs(np.zeros(n + 1, np.int64), np.zeros(cap, np.int64), np.zeros((cap, self._h)),
-                                  np.zeros(cap, np.uint8))
+                                  np.zeros(cap, np.uint8), np.zeros((0, k.PAIR_CONSTANTS)))
         return k.Neighbours(self.skin, self.option_values["neighbor_search"] == "cells" and n > 0,
                             self.x_ref, self.xb, self.xb_ref, self._spare, self.order,
                             self._sort_every)
@@ -762,7 +765,8 @@ class HertzBackend(Backend):
         if self._contact_on:
             k.body_positions(s.xt, pose, self.xb)
             while True:
-                status = k.rebuild(self._balls(), s, self._neighbours(), self._pairs(), self._walls(), self.counters)
+                status = k.rebuild(self._balls(), s, self._neighbours(), self._pairs(), self._walls(), self.counters,
+                                   self._normal())
                 if status == k.DONE:
                     break
                 self._grow(status)

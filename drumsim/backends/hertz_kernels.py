@@ -17,7 +17,8 @@ H history values per contact, T chunks (threads):
 * :class:`Normal` pair tables (M, M): ``estar`` E* [Pa], ``gamma`` (Tsuji damping, dimensionless);
   :class:`Friction`: ``gstar`` G* [Pa], ``mu``; rolling: ``mur`` (M, M);
 * :class:`Pairs`: half neighbour list (Verlet list with a skin), pairs i < j in rows sorted by j,
-  ``start`` (N + 1,), ``j`` (P,), per-pair history ``h`` (P, H) and ``on`` (P,) (in contact);
+  ``start`` (N + 1,), ``j`` (P,), per-pair history ``h`` (P, H) and ``on`` (P,) (in contact), and
+  the pair's constants ``k`` (P, PAIR_CONSTANTS) (:func:`pair_constants`);
 * :class:`Walls`: surfaces ``seg`` (S, 4), ``conc`` (C, 3), ``conv`` (K, 3) [m] (body frame, see
   :mod:`drumsim.backends.compiled`), ``surf_mat``, ``surf_class``; per ball the candidates ``n``
   (N,), ``s`` (N, KW) surface ids, history ``h`` (N KW, H) (row i KW + q), ``on`` (N, KW);
@@ -124,7 +125,7 @@ DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL, EDGES_FULL 
 Balls = namedtuple("Balls", "x v th w acc alpha r m inertia mat")
 Normal = namedtuple("Normal", "estar gamma")
 Friction = namedtuple("Friction", "gstar mu")
-Pairs = namedtuple("Pairs", "start j h on")
+Pairs = namedtuple("Pairs", "start j h on k")
 Walls = namedtuple("Walls", "seg conc conv surf_mat surf_class n s h on")
 Path = namedtuple("Path", "t ang offx offy om vx vy al ax ay")
 #: Verlet-list upkeep: skin [m], cells (bool: binned search, else all pairs), reference positions in
@@ -169,6 +170,9 @@ Lubrication = namedtuple("Lubrication", "mu e_dry e_table gamma_table col")
 
 
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
+#: columns of ``Pairs.k``: what a pair's contact law needs that does not change while it is listed
+K_RSTAR, K_MSTAR, K_N0, K_DAMPING, K_IEFF = range(5)
+PAIR_CONSTANTS = 5
 EDGE_CONTACT, EDGE_FIRST, EDGE_ENDED = 1, 2, 4  # edge_flag bits
 
 #: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
@@ -492,7 +496,7 @@ def body_positions(x, pose, xb):
 
 
 @_jit
-def rebuild(b, s, nbr, pairs, walls, counters):
+def rebuild(b, s, nbr, pairs, walls, counters, normal):
     """Neighbour list and wall candidates for the trial positions ``s.xt`` (N, 2) and the
     body-frame positions ``nbr.xb``, history carried over; first, at every ``nbr.sort_every``-th
     rebuild, the balls renumbered in cell order (:func:`renumber`). Returns DONE,
@@ -523,6 +527,7 @@ def rebuild(b, s, nbr, pairs, walls, counters):
         counters[1] = -count
         return REBUILD_OVERFLOW
     carry_history(spare, pairs)
+    pair_constants(b, normal, pairs)
     if not build_walls(nbr.xb, r, nbr.skin, walls):
         return WALLS_OVERFLOW
     nbr.x_ref[:, :] = x
@@ -589,19 +594,57 @@ def partition(pairs, walls, ch, eg):
 
 
 @_jit_inline
+def contact_constants(normal, a, b, rstar, mstar):
+    """(N0 [N/m^1.5], damping [kg^0.5 N^0.5 m^-0.75]) of a contact between materials a and b of
+    effective radius ``rstar`` [m] and mass ``mstar`` [kg]: the parts of its Hertz law that do not
+    change during the contact (a listed pair keeps them in ``Pairs.k``)."""
+    n0 = hertz_stiffness(normal.estar[a, b], rstar)
+    return n0, damping_coefficient(normal.gamma[a, b], mstar, n0)
+
+
+@_jit
+def pair_constants(b, normal, pairs):
+    """Each listed pair's constants into ``pairs.k`` (K_* columns): effective radius and mass,
+    :func:`contact_constants`, and the effective moment of inertia of the rolling couple. Computed
+    when the list changes (:func:`rebuild`, the start of a kernel call), so that a step only reads
+    them: they are two of a contact's seven square roots and four of its divisions."""
+    if normal is None:
+        return
+    r, m, inertia, mat = b.r, b.m, b.inertia, b.mat
+    start, nbj, k = pairs.start, pairs.j, pairs.k
+    for i in range(start.shape[0] - 1):
+        for q in range(start[i], start[i + 1]):
+            j = nbj[q]
+            rstar = effective_radius(r[i], 1.0 / r[j])
+            mstar = m[i] * m[j] / (m[i] + m[j])
+            k[q, K_RSTAR], k[q, K_MSTAR] = rstar, mstar
+            k[q, K_N0], k[q, K_DAMPING] = contact_constants(normal, mat[i], mat[j], rstar, mstar)
+            k[q, K_IEFF] = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+
+
+@_jit_inline
 def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt, first, lub):
     """Normal and tangential force [N] of one contact between materials a and b, its history row
-    ``h[q]`` updated: the one place where the effect functions are put together, for ball-ball and
-    ball-wall contacts alike. ``fric`` None: frictionless; ``lub`` None: the pair's own damping
-    (both compiled out). With ``lub`` the damping is the contact's own, set at its ``first`` step
-    from the restitution its Stokes number gives (:func:`wet_gamma`)."""
-    n0 = hertz_stiffness(normal.estar[a, b], rstar)
+    ``h[q]`` updated (:func:`constant_contact_force` with the contact's :func:`contact_constants`)."""
+    n0, damping = contact_constants(normal, a, b, rstar, mstar)
+    return constant_contact_force(h, q, delta, vn, vt, rstar, mstar, n0, damping, a, b, normal, fric, dt, first, lub)
+
+
+@_jit_inline
+def constant_contact_force(h, q, delta, vn, vt, rstar, mstar, n0, damping, a, b, normal, fric, dt, first, lub):
+    """Normal and tangential force [N] of one contact between materials a and b whose constants
+    (:func:`contact_constants`) are given, its history row ``h[q]`` updated: the one place where
+    the effect functions are put together, for ball-ball, ball-wall and part contacts alike.
+    ``fric`` None: frictionless; ``lub`` None: the pair's own damping (both compiled out). With
+    ``lub`` the damping is the contact's own, set at its ``first`` step from the restitution its
+    Stokes number gives (:func:`wet_gamma`)."""
     gamma = normal.gamma[a, b]
     if lub is not None:
         if first:
             h[q, lub.col] = wet_gamma(lub, a, b, mstar, rstar, -vn)
         gamma = h[q, lub.col]
-    fn = hertz_normal_force(delta, vn, n0, damping_coefficient(gamma, mstar, n0))
+        damping = damping_coefficient(gamma, mstar, n0)
+    fn = hertz_normal_force(delta, vn, n0, damping)
     ft = 0.0
     if fric is not None:
         kt = mindlin_stiffness(fric.gstar[a, b], rstar, delta)
@@ -682,9 +725,9 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
     ``ch.imp_n[c]`` and, with ``rec``, finished ones. One loop for both, so that the physics is
     written once: a helper taking arrays pays their reference counts at every call (a per-pair
     helper measured 60x slower)."""
-    x, r, m, mat, inertia, acc, alpha = s.xt, b.r, b.m, b.mat, b.inertia, b.acc, b.alpha
+    x, r, mat, acc, alpha = s.xt, b.r, b.mat, b.acc, b.alpha
     v, w = s.vp, s.wp
-    start, nbj, hist, on = pairs.start, pairs.j, pairs.h, pairs.on
+    start, nbj, hist, on, pk = pairs.start, pairs.j, pairs.h, pairs.on, pairs.k
     edge_q, edge_i, f, flags = eg.q, eg.i, eg.f, eg.flag
     imp_n = ch.imp_n[c:c + 1]
     rec_n = ch.rec_n[c:c + 1]
@@ -747,17 +790,16 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
         if first:
             on[q] = 1
         a, cm = mat[i], mat[j]
-        rstar = effective_radius(r[i], 1.0 / r[j])
-        fn, ft = contact_force(hist, q, delta, vn, vt, rstar, m[i] * m[j] / (m[i] + m[j]), a, cm, normal, fric, dt,
-                               first, lub)
+        rstar = pk[q, K_RSTAR]
+        fn, ft = constant_contact_force(hist, q, delta, vn, vt, rstar, pk[q, K_MSTAR], pk[q, K_N0], pk[q, K_DAMPING],
+                                        a, cm, normal, fric, dt, first, lub)
         if rec is not None:
             _record_step(hist, q, t, first, fn, ft, dt)
         fx = fn * nx + ft * tx
         fy = fn * ny + ft * ty
         mr = 0.0
         if mur is not None:
-            ieff = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
-            mr = rolling_resistance_torque(mur[a, cm], rstar, fn, w[i] - w[j], ieff, dt)
+            mr = rolling_resistance_torque(mur[a, cm], rstar, fn, w[i] - w[j], pk[q, K_IEFF], dt)
         if edges:
             flags[k] = EDGE_CONTACT | (EDGE_FIRST if first else 0)
             f[k, 0], f[k, 1], f[k, 2], f[k, 3], f[k, 4] = fx, fy, li * ft, lj * ft, mr
@@ -776,7 +818,9 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
             if mur is not None:
                 alpha[i] += mr
                 alpha[j] -= mr
-        top = max(top, delta / min(r[i], r[j]))
+        rmin = min(r[i], r[j])
+        if delta > top * rmin:  # a division only for a new largest overlap
+            top = delta / rmin
     ch.overlap[c] = top
 
 
@@ -854,7 +898,8 @@ def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec
                 wl.work[row, 0], wl.work[row, 1] = work, turn
                 wl.work[row, 2], wl.work[row, 3] = mr * om * dt, mr * dt
                 listed += 1
-            top = max(top, delta / r[i])
+            if delta > top * r[i]:
+                top = delta / r[i]
     if not direct:
         wl.n[c] = listed - lo * kw
     ch.overlap[c] = top
@@ -869,24 +914,24 @@ def trial(c, dt, b, s, pose, ref, limit2, ch):
     x, v, w, acc, alpha = b.x, b.v, b.w, b.acc, b.alpha
     xt, vh, wh, vp, wp = s.xt, s.vh, s.wh, s.vp, s.wp
     x_ref, xb, xb_ref = ref
-    moved = False
+    cs, sn, ox, oy = pose.c, pose.s, pose.ox, pose.oy
+    half = 0.5 * dt
+    top = 0.0  # the largest squared move
+    # each value read once into a local: the compiler cannot know that the arrays do not overlap,
+    # so it reloads an array element after every store (written with stores in between: 1.4-2x slower)
     for i in range(ch.bounds[c], ch.bounds[c + 1]):
-        vh[i, 0] = v[i, 0] + 0.5 * dt * acc[i, 0]
-        vh[i, 1] = v[i, 1] + 0.5 * dt * acc[i, 1]
-        wh[i] = w[i] + 0.5 * dt * alpha[i]
-        xt[i, 0] = x[i, 0] + dt * vh[i, 0]
-        xt[i, 1] = x[i, 1] + dt * vh[i, 1]
-        vp[i, 0] = vh[i, 0] + 0.5 * dt * acc[i, 0]
-        vp[i, 1] = vh[i, 1] + 0.5 * dt * acc[i, 1]
-        wp[i] = wh[i] + 0.5 * dt * alpha[i]
-        xb[i, 0], xb[i, 1] = body_from_lab(xt[i, 0], xt[i, 1], pose.c, pose.s, pose.ox, pose.oy)
-        dx = xt[i, 0] - x_ref[i, 0]
-        dy = xt[i, 1] - x_ref[i, 1]
-        ex = xb[i, 0] - xb_ref[i, 0]
-        ey = xb[i, 1] - xb_ref[i, 1]
-        if dx * dx + dy * dy > limit2 or ex * ex + ey * ey > limit2:
-            moved = True
-    ch.flag[c] = moved
+        ax, ay, al = acc[i, 0], acc[i, 1], alpha[i]
+        hx, hy, hw = v[i, 0] + half * ax, v[i, 1] + half * ay, w[i] + half * al
+        px, py = x[i, 0] + dt * hx, x[i, 1] + dt * hy
+        bx, by = body_from_lab(px, py, cs, sn, ox, oy)
+        vh[i, 0], vh[i, 1], wh[i] = hx, hy, hw
+        xt[i, 0], xt[i, 1] = px, py
+        vp[i, 0], vp[i, 1], wp[i] = hx + half * ax, hy + half * ay, hw + half * al
+        xb[i, 0], xb[i, 1] = bx, by
+        dx, dy = px - x_ref[i, 0], py - x_ref[i, 1]
+        ex, ey = bx - xb_ref[i, 0], by - xb_ref[i, 1]
+        top = max(top, dx * dx + dy * dy, ex * ex + ey * ey)
+    ch.flag[c] = top > limit2
 
 
 @_jit
@@ -925,22 +970,20 @@ def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, lo
                           Log(log.imp, ch.imp_n[c:c + 1], log.diag, log.counters))
         t0 = _lap(clock, timed, T_CONTACT, t0)
     for i in range(lo, hi):  # accelerations
-        acc[i, 0] /= m[i]
-        acc[i, 1] /= m[i]
-        alpha[i] /= inertia[i]
+        mi = m[i]
+        acc[i, 0], acc[i, 1], alpha[i] = acc[i, 0] / mi, acc[i, 1] / mi, alpha[i] / inertia[i]
     if drag is not None:
         if drag.added:
             added_mass_work(bt, s.vp, drag, dt)
             _lap(clock, timed, T_DRAG, t0)
     if step:  # the second half kick; commit
         xt, vh, wh = s.xt, s.vh, s.wh
-        for i in range(lo, hi):
-            v[i, 0] = vh[i, 0] + 0.5 * dt * acc[i, 0]
-            v[i, 1] = vh[i, 1] + 0.5 * dt * acc[i, 1]
-            w[i] = wh[i] + 0.5 * dt * alpha[i]
-            x[i, 0] = xt[i, 0]
-            x[i, 1] = xt[i, 1]
-            th[i] += dt * wh[i]
+        half = 0.5 * dt
+        for i in range(lo, hi):  # values into locals first, as in trial()
+            ax, ay, al, hx, hy, hw, px, py = acc[i, 0], acc[i, 1], alpha[i], vh[i, 0], vh[i, 1], wh[i], xt[i, 0], xt[i, 1]
+            v[i, 0], v[i, 1], w[i] = hx + half * ax, hy + half * ay, hw + half * al
+            x[i, 0], x[i, 1] = px, py
+            th[i] += dt * hw
         if more:
             trial(c, dt, b, s, nxt, ref, limit2, ch)
 
@@ -1025,6 +1068,7 @@ def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, n
     EDGES_FULL."""
     if not partition(pairs, walls, ch, eg):
         return EDGES_FULL
+    pair_constants(b, normal, pairs)
     kw = walls.s.shape[1]
     ref = (nbr.x_ref, nbr.xb, nbr.xb_ref)  # flat: a parallel loop takes tuples of arrays, not tuples of tuples
     open_logs(log, rec, pairs, kw, ch)
@@ -1100,6 +1144,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     nch = ch.flag.shape[0]
     if not partition(pairs, walls, ch, eg):
         return 0, EDGES_FULL
+    pair_constants(b, normal, pairs)  # the list may have changed outside (renumbered, loaded)
     if threaded is None:
         trial_pass(dt, b, s, pose_at(path, 0), ref, limit2, ch)
     else:
@@ -1112,7 +1157,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
             # 1. neighbour upkeep (the trial state is ready)
             rebuilt = ch.flag.any()
             if rebuilt:
-                status = rebuild(b, s, nbr, pairs, walls, log.counters)
+                status = rebuild(b, s, nbr, pairs, walls, log.counters, normal)
                 if status != DONE:
                     return k, status
                 if not partition(pairs, walls, ch, eg):
