@@ -79,18 +79,6 @@ def drag_forces(b, v, w, pose, drag, dt):
     drag.work[0] += p * dt
 
 
-@jit
-def added_mass_work(b, v, drag, dt):
-    """The added mass's share of the fluid's work, m_a (g - dv/dt) . v (:func:`fluid_force_power`),
-    once ``b.acc`` holds the accelerations [m/s^2]."""
-    x, r, acc = b.x, b.r, b.acc
-    p = 0.0
-    for i in range(x.shape[0]):
-        p += fluid_force_power(0.0, 0.0, added_mass(r[i], drag.rho), drag.gx, drag.gy, acc[i, 0], acc[i, 1],
-                               v[i, 0], v[i, 1])
-    drag.work[0] += p * dt
-
-
 # --- cell lists for the pair forces with a cut-off -----------------------------------------------
 
 

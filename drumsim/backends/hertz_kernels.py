@@ -98,11 +98,13 @@ from .compiled import jit as _jit
 from .compiled import jit_inline as _jit_inline
 from .compiled import jit_parallel as _jit_parallel
 from .compiled import (
+    added_mass,
     body_from_lab,
     contact_lever,
     cpu_clock_ns,
     damping_coefficient,
     effective_radius,
+    fluid_force_power,
     hertz_elastic_energy,
     hertz_normal_force,
     hertz_stiffness,
@@ -117,7 +119,7 @@ from .compiled import (
     tangential_damping,
     tangential_force,
 )
-from .field_kernels import added_mass_work, charge_contacts, drag_forces, electric_forces, magnetic_forces
+from .field_kernels import charge_contacts, drag_forces, electric_forces, magnetic_forces
 
 # status codes returned by run_steps
 DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL, EDGES_FULL = 0, 1, 2, 3, 4, 5
@@ -906,32 +908,61 @@ def wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, diag, imp, rec
 
 
 @_jit
-def trial(c, dt, b, s, pose, ref, limit2, ch):
-    """The next step's trial state of chunk c's balls (:class:`Scratch`): half kick, positions after
-    the step, predicted velocities, body-frame positions at ``pose``; ``ch.flag[c]`` set if one has
-    moved more than sqrt(limit2) [m] from where the list was built (lab or chamber frame). ``ref``:
-    the arrays (x_ref, xb, xb_ref) of :class:`Neighbours`."""
-    x, v, w, acc, alpha = b.x, b.v, b.w, b.acc, b.alpha
+def integrate(c, dt, b, s, pose, ref, limit2, ch, accelerate, commit, drift, drag):
+    """Chunk c's balls, one pass of velocity Verlet in three optional parts, each ball's in turn:
+    ``accelerate``, the force and torque sums in b.acc, b.alpha into accelerations; ``commit``,
+    the second half kick from the step's half-kicked state (:class:`Scratch`), the positions and
+    angles after it; ``drift``, the next step's trial state (half kick, positions after the
+    step, predicted velocities, body-frame positions at ``pose``), ``ch.flag[c]`` set if a ball
+    has moved more than sqrt(limit2) [m] from where the list was built (lab or chamber frame;
+    ``ref``: the arrays (x_ref, xb, xb_ref) of :class:`Neighbours`). With ``drag`` that has
+    added mass, its work (:func:`drumsim.effects.drag.fluid_force_power`) with the step's
+    accelerations and predicted velocities, in ball order (one chunk).
+
+    One loop with every value read once into a local: the compiler cannot know that the arrays
+    do not overlap, so it reloads an element after every store; three loops of stores measured
+    ~10 us a step slower at N = 2000 than this one (comparisons/bench_hertz.py)."""
+    x, v, th, w, acc, alpha, m, inertia = b.x, b.v, b.th, b.w, b.acc, b.alpha, b.m, b.inertia
     xt, vh, wh, vp, wp = s.xt, s.vh, s.wh, s.vp, s.wp
     x_ref, xb, xb_ref = ref
     cs, sn, ox, oy = pose.c, pose.s, pose.ox, pose.oy
     half = 0.5 * dt
     top = 0.0  # the largest squared move
-    # each value read once into a local: the compiler cannot know that the arrays do not overlap,
-    # so it reloads an array element after every store (written with stores in between: 1.4-2x slower)
+    power = 0.0  # of the added mass [W]
     for i in range(ch.bounds[c], ch.bounds[c + 1]):
         ax, ay, al = acc[i, 0], acc[i, 1], alpha[i]
-        hx, hy, hw = v[i, 0] + half * ax, v[i, 1] + half * ay, w[i] + half * al
-        px, py = x[i, 0] + dt * hx, x[i, 1] + dt * hy
-        bx, by = body_from_lab(px, py, cs, sn, ox, oy)
-        vh[i, 0], vh[i, 1], wh[i] = hx, hy, hw
-        xt[i, 0], xt[i, 1] = px, py
-        vp[i, 0], vp[i, 1], wp[i] = hx + half * ax, hy + half * ay, hw + half * al
-        xb[i, 0], xb[i, 1] = bx, by
-        dx, dy = px - x_ref[i, 0], py - x_ref[i, 1]
-        ex, ey = bx - xb_ref[i, 0], by - xb_ref[i, 1]
-        top = max(top, dx * dx + dy * dy, ex * ex + ey * ey)
-    ch.flag[c] = top > limit2
+        if accelerate:
+            mi = m[i]
+            ax, ay, al = ax / mi, ay / mi, al / inertia[i]
+            acc[i, 0], acc[i, 1], alpha[i] = ax, ay, al
+            if drag is not None:
+                if drag.added:  # before the drift below replaces this step's prediction
+                    power += fluid_force_power(0.0, 0.0, added_mass(b.r[i], drag.rho), drag.gx, drag.gy, ax, ay,
+                                               vp[i, 0], vp[i, 1])
+        if commit:
+            hx, hy, hw, px, py = vh[i, 0], vh[i, 1], wh[i], xt[i, 0], xt[i, 1]
+            vx, vy, wi = hx + half * ax, hy + half * ay, hw + half * al
+            v[i, 0], v[i, 1], w[i] = vx, vy, wi
+            x[i, 0], x[i, 1] = px, py
+            th[i] += dt * hw
+        else:
+            vx, vy, wi, px, py = v[i, 0], v[i, 1], w[i], x[i, 0], x[i, 1]
+        if drift:
+            hx, hy, hw = vx + half * ax, vy + half * ay, wi + half * al
+            px, py = px + dt * hx, py + dt * hy
+            bx, by = body_from_lab(px, py, cs, sn, ox, oy)
+            vh[i, 0], vh[i, 1], wh[i] = hx, hy, hw
+            xt[i, 0], xt[i, 1] = px, py
+            vp[i, 0], vp[i, 1], wp[i] = hx + half * ax, hy + half * ay, hw + half * al
+            xb[i, 0], xb[i, 1] = bx, by
+            dx, dy = px - x_ref[i, 0], py - x_ref[i, 1]
+            ex, ey = bx - xb_ref[i, 0], by - xb_ref[i, 1]
+            top = max(top, dx * dx + dy * dy, ex * ex + ey * ey)
+    if drift:
+        ch.flag[c] = top > limit2
+    if drag is not None:
+        if drag.added:
+            drag.work[0] += power * dt
 
 
 @_jit
@@ -946,7 +977,7 @@ def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, lo
     one chunk: their loops run over all balls. With ``clock`` and ``timed``, each term's CPU time
     is added to its slot."""
     lo, hi = ch.bounds[c], ch.bounds[c + 1]
-    x, v, th, w, acc, alpha, m, inertia = b.x, b.v, b.th, b.w, b.acc, b.alpha, b.m, b.inertia
+    acc, alpha, m, inertia = b.acc, b.alpha, b.m, b.inertia
     # the balls at the step's trial state, for the terms that take a Balls
     bt = Balls(s.xt, s.vp, b.th, s.wp, acc, alpha, b.r, b.m, inertia, b.mat)
     t0 = _start(clock, timed)
@@ -969,23 +1000,8 @@ def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, lo
             _parts.forces(t, dt, bt, s.vp, s.wp, pose, gx, gy, normal, fric, mur, walls, parts,
                           Log(log.imp, ch.imp_n[c:c + 1], log.diag, log.counters))
         t0 = _lap(clock, timed, T_CONTACT, t0)
-    for i in range(lo, hi):  # accelerations
-        mi = m[i]
-        acc[i, 0], acc[i, 1], alpha[i] = acc[i, 0] / mi, acc[i, 1] / mi, alpha[i] / inertia[i]
-    if drag is not None:
-        if drag.added:
-            added_mass_work(bt, s.vp, drag, dt)
-            _lap(clock, timed, T_DRAG, t0)
-    if step:  # the second half kick; commit
-        xt, vh, wh = s.xt, s.vh, s.wh
-        half = 0.5 * dt
-        for i in range(lo, hi):  # values into locals first, as in trial()
-            ax, ay, al, hx, hy, hw, px, py = acc[i, 0], acc[i, 1], alpha[i], vh[i, 0], vh[i, 1], wh[i], xt[i, 0], xt[i, 1]
-            v[i, 0], v[i, 1], w[i] = hx + half * ax, hy + half * ay, hw + half * al
-            x[i, 0], x[i, 1] = px, py
-            th[i] += dt * hw
-        if more:
-            trial(c, dt, b, s, nxt, ref, limit2, ch)
+    # accelerations; with ``step`` the second half kick and commit, with ``more`` the next trial
+    integrate(c, dt, b, s, nxt, ref, limit2, ch, True, step, step and more, drag)
 
 
 def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub):
@@ -1003,7 +1019,7 @@ def _chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log,
 
 def _trial_pass(dt, b, s, pose, ref, limit2, ch):
     for c in prange(ch.flag.shape[0]):
-        trial(c, dt, b, s, pose, ref, limit2, ch)
+        integrate(c, dt, b, s, pose, ref, limit2, ch, False, False, True, None)
 
 
 # each pass compiled twice from the one source: serial (prange is range) and on numba's threads
