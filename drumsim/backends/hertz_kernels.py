@@ -51,30 +51,9 @@ over the chunk's own balls ``lo..hi``, after :func:`body_forces`; a term that lo
 or keeps ball indices (drag, electrostatic, magnetic, parts) runs with one chunk only). The threaded kernel is one more
 such argument (``threaded``: None or True), so a serial run never compiles the parallel code.
 
-**Neighbour search** (:func:`rebuild`): balls binned in cells of side 2 r_max + skin by a counting
-sort, O(N); each ball tests the 3 x 3 cells around it. The all-pairs search stays as the reference
-(:func:`build_pairs_brute`, option ``neighbor_search = "brute"``).
-
-**Numbering.** The kernels work in their own ball numbering, which :func:`rebuild` renumbers in
-cell order (row-major bins) at every ``sort_every``-th rebuild, so that neighbours in space are
-neighbours in memory; ``Neighbours.order`` (N,) maps kernel index -> scene index, and the backend
-maps every output back (frames, impact and contact rows). Per-ball arrays are permuted together in
-:func:`renumber` (effect data carried per ball must join there). Renumbering changes the order in
-which the forces on a ball are summed, hence results at round-off; whether and when it happens
-depends only on the state (the rebuild count), so a resumed run renumbers at the same steps.
-
-**Threads, without changing a bit.** Balls are split into T contiguous chunks, ``Chunks.bounds``
-(T + 1,), balanced by work; chunk c owns balls lo..hi-1 and the pair rows starting there. A pair
-(i, j) whose j lies beyond hi (an *edge* pair) would write to another chunk's ball: its force is
-computed first, for all chunks at once (:func:`ball_contacts` with ``edges``), into a slot; then every chunk
-(:func:`chunk_step`) resets its balls' sums, adds the edge forces that other chunks' rows give
-its balls (in row order), runs its rows and walls as the serial loop does (an edge pair's slot in
-its place in the row), and finishes its balls' step. Each ball's forces are therefore summed in
-exactly the serial order, and the logs (impact rows, contact rows, the chamber's work) are merged
-in chunk order, which is the serial order: **any thread count gives bit-identical results** (tested
-for 1 to 4 chunks), and the choice of numba threading layer (which thread takes which chunk) does
-not matter. Per step: one parallel region for the edge pairs, one for everything else (forces,
-kick, the next step's trial drift and rebuild test); the rebuild and the merges are serial.
+**Neighbour search and numbering**: :mod:`.neighbour_kernels` (the Verlet list, binned in O(N), the balls
+renumbered in cell order). **Threads, without changing a bit**: :mod:`.chunk_kernels` (chunks, edge
+pairs, the logs merged in order).
 
 Step order, per step k (:func:`run_steps`): the trial drift to t_k (half kick, drift: ``Scratch``,
 from the committed state, done at the end of the previous step), a rebuild if a ball has moved half
@@ -120,6 +99,13 @@ from .compiled import (
     tangential_force,
 )
 from .field_kernels import charge_contacts, drag_forces, electric_forces, magnetic_forces
+from .chunk_kernels import EDGE_CONTACT, EDGE_ENDED, EDGE_FIRST, merge_logs, open_logs, partition
+from .neighbour_kernels import _cut_off, bin_balls, build_pairs_binned, build_pairs_brute, build_walls, carry_history
+from .neighbour_kernels import copy_pairs
+# the state's types and builders that the backend (hertz.py) and the tests reach through this module
+from .chunk_kernels import Chunks, Edges, WallLog, make_chunks  # noqa: F401
+from .neighbour_kernels import Neighbours, Pairs, Walls, body_positions, build_pairs_cells  # noqa: F401
+from .neighbour_kernels import renumber, translate_pairs  # noqa: F401
 
 # status codes returned by run_steps
 DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL, EDGES_FULL = 0, 1, 2, 3, 4, 5
@@ -127,14 +113,7 @@ DONE, REBUILD_OVERFLOW, IMPACTS_FULL, WALLS_OVERFLOW, CONTACTS_FULL, EDGES_FULL 
 Balls = namedtuple("Balls", "x v th w acc alpha r m inertia mat")
 Normal = namedtuple("Normal", "estar gamma")
 Friction = namedtuple("Friction", "gstar mu")
-Pairs = namedtuple("Pairs", "start j h on k")
-Walls = namedtuple("Walls", "seg conc conv surf_mat surf_class n s h on")
 Path = namedtuple("Path", "t ang offx offy om vx vy al ax ay")
-#: Verlet-list upkeep: skin [m], cells (bool: binned search, else all pairs), reference positions in
-#: the lab and body frames (N, 2), body-frame positions now (N, 2), a spare Pairs (the old list
-#: while a new one is built), ``order`` (N,) kernel index -> scene index, ``sort_every``
-#: (renumber at every sort_every-th rebuild; 0 never)
-Neighbours = namedtuple("Neighbours", "skin cells x_ref xb xb_ref spare order sort_every")
 #: what a step reports: impact rows ``imp`` (I, 7) and their count ``imp_n`` (1,); ``diag`` (3,):
 #: [0] work by the chamber [J], [1] angular impulse on the chamber [N m s], [2] largest overlap /
 #: radius; ``counters`` (3,): [0] neighbour-list rebuilds, [1] listed pairs, [2] renumberings
@@ -146,22 +125,6 @@ ContactLog = namedtuple("ContactLog", "rows n")
 #: half-kicked velocities vh (N, 2) and spins wh (N,), the predicted velocities at the new time
 #: vp (N, 2) and spins wp (N,) (for the velocity-dependent forces)
 Scratch = namedtuple("Scratch", "xt vh wh vp wp")
-#: the split into T chunks (threads): ``bounds`` (T + 1,) ball ranges (chunk c owns balls
-#: bounds[c]..bounds[c + 1] - 1 and their pair rows); ``flag`` (T,) a ball of the chunk has moved
-#: half the skin; this step's ``imp_n``, ``rec_n`` (T,) next impact / contact row of each chunk,
-#: ``overlap`` (T,) its largest overlap / radius
-Chunks = namedtuple("Chunks", "bounds flag imp_n rec_n overlap")
-#: edge pairs (j in a later chunk than i), E of them: ``start`` (T + 1,) each chunk's range of
-#: ``q`` (pair index) and ``i`` (its row); ``flag`` (E,) what happened (EDGE_*); ``f`` (E, 8): fx,
-#: fy [N] on i, l_i F_t, l_j F_t [N m], rolling torque on i [N m], closing speed [m/s], contact
-#: point x, y [m]; ``ghost_start`` (T + 1,) each chunk's range of ``ghost``: the slots of the edge
-#: pairs whose j it owns, in pair order
-Edges = namedtuple("Edges", "start q i flag f ghost_start ghost")
-#: with several chunks, the chamber's work terms of each wall contact, summed in ball order after
-#: the chunks: ``n`` (T,) contacts chunk c listed in ``row`` from bounds[c] KW on (wall-candidate
-#: rows), ``work`` (N KW, 4): the contact's work [J] and angular impulse [N m s], the rolling
-#: couple's work and angular impulse
-WallLog = namedtuple("WallLog", "n row work")
 #: the chamber at one instant: cos, sin of its angle, centre [m], angular velocity, centre velocity,
 #: angular acceleration, centre acceleration
 Pose = namedtuple("Pose", "c s ox oy om vx vy al ax ay")
@@ -175,7 +138,6 @@ HISTORY_RECORDING = 5  # history values per contact with contact-force recording
 #: columns of ``Pairs.k``: what a pair's contact law needs that does not change while it is listed
 K_RSTAR, K_MSTAR, K_N0, K_DAMPING, K_IEFF = range(5)
 PAIR_CONSTANTS = 5
-EDGE_CONTACT, EDGE_FIRST, EDGE_ENDED = 1, 2, 4  # edge_flag bits
 
 #: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
 #: rolling), whole steps, the number of steps timed, and of all steps
@@ -219,284 +181,6 @@ def _lap(clock, timed, slot, t0):
     return t0
 
 
-def make_chunks(n: int, kw: int, threads: int, edges: int) -> tuple:
-    """Empty (Chunks, Edges, WallLog) for n balls, kw wall candidates a ball, ``threads`` chunks and
-    room for ``edges`` edge pairs (one chunk: no edges, no wall log)."""
-    t = max(1, int(threads))
-    e = edges if t > 1 else 0
-    w = n * kw if t > 1 else 0
-    i64 = np.int64
-    return (Chunks(np.zeros(t + 1, i64), np.zeros(t, np.uint8), np.zeros(t, i64), np.zeros(t, i64), np.zeros(t)),
-            Edges(np.zeros(t + 1, i64), np.zeros(e, i64), np.zeros(e, i64), np.zeros(e, np.uint8), np.zeros((e, 8)),
-                  np.zeros(t + 1, i64), np.zeros(e, i64)),
-            WallLog(np.zeros(t, i64), np.zeros(w, i64), np.zeros((w, 4))))
-
-
-# --- neighbour lists ---------------------------------------------------------------------------
-
-
-@_jit
-def bin_balls(x, cell, max_cells):
-    """Balls in square cells (counting sort, O(N)): returns (cell of each ball (N,), ``cstart``
-    (cells + 1,), ``members`` (N,) balls cell by cell, ascending within a cell, ``ncx``). Cells of
-    side at least ``cell`` [m] on the balls' bounding box with a margin of one empty cell, so that
-    the 3 x 3 cells around a ball always exist; wider if the box would need more than
-    ``max_cells`` (any side >= the cut-off finds every pair)."""
-    n = x.shape[0]
-    xmin, ymin = np.inf, np.inf
-    xmax, ymax = -np.inf, -np.inf
-    for i in range(n):
-        xmin = min(xmin, x[i, 0])
-        ymin = min(ymin, x[i, 1])
-        xmax = max(xmax, x[i, 0])
-        ymax = max(ymax, x[i, 1])
-    wx, wy = xmax - xmin, ymax - ymin
-    side = cell
-    if not (math.isfinite(wx) and math.isfinite(wy)):  # no balls, or a state gone non-finite (the
-        xmin = ymin = 0.0  # health check stops the run): one cell, all pairs
-        wx = wy = 0.0
-        side = np.inf
-    elif (wx / side + 3.0) * (wy / side + 3.0) > max_cells:  # in floats: no integer overflow
-        side *= math.sqrt((wx / side + 3.0) * (wy / side + 3.0) / max_cells)
-    ncx = int(wx / side) + 3
-    ncy = int(wy / side) + 3
-    cid = np.empty(n, np.int64)
-    cstart = np.zeros(ncx * ncy + 1, np.int64)
-    for i in range(n):
-        # clamped: a non-finite coordinate lands in an edge cell instead of outside the grid
-        cx = min(max(int((x[i, 0] - xmin) / side), 0), ncx - 3) if math.isfinite(x[i, 0]) else 0
-        cy = min(max(int((x[i, 1] - ymin) / side), 0), ncy - 3) if math.isfinite(x[i, 1]) else 0
-        c = (cy + 1) * ncx + cx + 1
-        cid[i] = c
-        cstart[c + 1] += 1
-    for c in range(ncx * ncy):
-        cstart[c + 1] += cstart[c]
-    fill = cstart[:-1].copy()
-    members = np.empty(n, np.int64)
-    for i in range(n):
-        members[fill[cid[i]]] = i
-        fill[cid[i]] += 1
-    return cid, cstart, members, ncx
-
-
-@_jit
-def _cut_off(r, skin):
-    """Side [m] of a search cell: the largest pair distance that can be listed, 2 r_max + skin."""
-    rmax = 0.0
-    for i in range(r.shape[0]):
-        rmax = max(rmax, r[i])
-    return 2.0 * rmax + skin
-
-
-@_jit
-def _sort_row(nb_j, a, b):
-    """Insertion sort of nb_j[a:b] (a row of ~3 pairs, usually sorted already)."""
-    for p in range(a + 1, b):
-        v = nb_j[p]
-        q = p - 1
-        while q >= a and nb_j[q] > v:
-            nb_j[q + 1] = nb_j[q]
-            q -= 1
-        nb_j[q + 1] = v
-
-
-@_jit
-def build_pairs_binned(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j):
-    """Half neighbour list from the bins of :func:`bin_balls`: pairs i < j closer than
-    r_i + r_j + skin, each row sorted by j (so that history can be carried over by a merge).
-
-    Fills ``nb_start`` (N + 1,) and ``nb_j``; returns the number of pairs, or -needed if
-    ``nb_j`` is too small (nothing else is valid then).
-    """
-    n = x.shape[0]
-    cap = nb_j.shape[0]
-    count = 0
-    for i in range(n):
-        nb_start[i] = count
-        xi, yi, ri = x[i, 0], x[i, 1], r[i]
-        for dy in range(-1, 2):
-            row = cid[i] + dy * ncx
-            for q in range(cstart[row - 1], cstart[row + 2]):  # three cells of a row are contiguous
-                j = members[q]
-                if j <= i:
-                    continue
-                ddx = x[j, 0] - xi
-                ddy = x[j, 1] - yi
-                cut = ri + r[j] + skin
-                if ddx * ddx + ddy * ddy < cut * cut:
-                    if count < cap:
-                        nb_j[count] = j
-                    count += 1
-        _sort_row(nb_j, nb_start[i], min(count, cap))
-    nb_start[n] = count
-    if count > cap:
-        return -count
-    return count
-
-
-@_jit
-def build_pairs_cells(x, r, skin, nb_start, nb_j):
-    """The binned half list for positions x (N, 2), radii r (N,) [m] (see
-    :func:`build_pairs_binned`)."""
-    cid, cstart, members, ncx = bin_balls(x, _cut_off(r, skin), 4 * x.shape[0] + 64)
-    return build_pairs_binned(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j)
-
-
-@_jit
-def build_pairs_brute(x, r, skin, nb_start, nb_j):
-    """The same list by testing all N (N - 1) / 2 pairs: the slow, obvious reference."""
-    n = x.shape[0]
-    cap = nb_j.shape[0]
-    count = 0
-    for i in range(n):
-        nb_start[i] = count
-        for j in range(i + 1, n):
-            ddx = x[j, 0] - x[i, 0]
-            ddy = x[j, 1] - x[i, 1]
-            cut = r[i] + r[j] + skin
-            if ddx * ddx + ddy * ddy < cut * cut:
-                if count < cap:
-                    nb_j[count] = j
-                count += 1
-    nb_start[n] = count
-    if count > cap:
-        return -count
-    return count
-
-
-@_jit
-def carry_history(old, new):
-    """Copy each surviving pair's history from the Pairs ``old`` to ``new`` (rows sorted by j)."""
-    n = new.start.shape[0] - 1
-    for i in range(n):
-        p, pe = old.start[i], old.start[i + 1]
-        for q in range(new.start[i], new.start[i + 1]):
-            j = new.j[q]
-            while p < pe and old.j[p] < j:
-                p += 1
-            found = p < pe and old.j[p] == j
-            for c in range(new.h.shape[1]):
-                new.h[q, c] = old.h[p, c] if found else 0.0
-            new.on[q] = old.on[p] if found else 0
-
-
-@_jit
-def copy_pairs(src, dst):
-    """dst := src (the listed pairs only)."""
-    count = src.start[src.start.shape[0] - 1]
-    dst.start[:] = src.start
-    dst.j[:count] = src.j[:count]
-    dst.h[:count, :] = src.h[:count, :]
-    dst.on[:count] = src.on[:count]
-
-
-@_jit
-def translate_pairs(old, inv, new):
-    """The list ``old`` in a new numbering (ball k becomes inv[k]) into ``new``: each pair's ends
-    mapped (and swapped where the order of its ends changes), rows re-sorted by j, history kept."""
-    n = inv.shape[0]
-    count = old.start[n]
-    fill = np.zeros(n + 1, np.int64)
-    for i in range(n):
-        for q in range(old.start[i], old.start[i + 1]):
-            fill[min(inv[i], inv[old.j[q]]) + 1] += 1
-    for i in range(n):
-        fill[i + 1] += fill[i]
-    new.start[:] = fill
-    for i in range(n):
-        for q in range(old.start[i], old.start[i + 1]):
-            a, b = inv[i], inv[old.j[q]]
-            lo = min(a, b)
-            p = fill[lo]
-            fill[lo] += 1
-            new.j[p] = max(a, b)
-            new.h[p, :] = old.h[q, :]
-            new.on[p] = old.on[q]
-    nh = new.h.shape[1]
-    hrow = np.empty(nh)
-    for i in range(n):  # insertion sort of each row by j, history alongside
-        a, b = new.start[i], new.start[i + 1]
-        for p in range(a + 1, b):
-            v, on = new.j[p], new.on[p]
-            for c in range(nh):
-                hrow[c] = new.h[p, c]
-            q = p - 1
-            while q >= a and new.j[q] > v:
-                new.j[q + 1], new.on[q + 1] = new.j[q], new.on[q]
-                new.h[q + 1, :] = new.h[q, :]
-                q -= 1
-            new.j[q + 1], new.on[q + 1] = v, on
-            for c in range(nh):
-                new.h[q + 1, c] = hrow[c]
-    return count
-
-
-@_jit
-def renumber(perm, b, s, nbr, walls):
-    """Renumber the balls: new ball k is old ball perm[k]. Every per-ball array moves with it
-    (the balls, the step's scratch, the reference and body-frame positions, the wall candidates
-    and their history, ``nbr.order``); the pair list is translated by :func:`rebuild`."""
-    for a in (b.x, b.v, b.acc, s.xt, s.vh, s.vp, nbr.x_ref, nbr.xb, nbr.xb_ref):
-        a[:, :] = a[perm]
-    for a in (b.th, b.w, b.alpha, b.r, b.m, b.inertia, s.wh, s.wp):
-        a[:] = a[perm]
-    b.mat[:] = b.mat[perm]
-    nbr.order[:] = nbr.order[perm]
-    walls.n[:] = walls.n[perm]
-    walls.s[:, :] = walls.s[perm]
-    walls.on[:, :] = walls.on[perm]
-    n, kw = walls.s.shape
-    h = walls.h.reshape((n, kw, walls.h.shape[1]))
-    h[:, :, :] = h[perm]
-
-
-@_jit
-def build_walls(xb, r, skin, walls):
-    """Per ball, the surfaces within reach (distance < r + skin, body frame), history carried
-    over by surface id. Returns False, leaving that ball and those after it as they were, if a ball
-    has more candidates than ``walls.s`` has columns (a retry with more columns gives the same)."""
-    n = xb.shape[0]
-    kw = walls.s.shape[1]
-    seg, conc, conv = walls.seg, walls.conc, walls.conv
-    ns = seg.shape[0] + conc.shape[0] + conv.shape[0]
-    new_s = np.empty(ns, np.int64)
-    nh = walls.h.shape[1]
-    new_h = np.empty((kw, nh))
-    new_on = np.empty(kw, np.uint8)
-    for i in range(n):
-        c = 0
-        for s in range(ns):
-            d, _, _, _ = surface_contact(xb[i, 0], xb[i, 1], s, seg, conc, conv)
-            if d < r[i] + skin:
-                new_s[c] = s
-                c += 1
-        if c > kw:
-            return False
-        for p in range(c):
-            new_on[p] = 0
-            for k in range(nh):
-                new_h[p, k] = 0.0
-            for q in range(walls.n[i]):
-                if walls.s[i, q] == new_s[p]:
-                    for k in range(nh):
-                        new_h[p, k] = walls.h[i * kw + q, k]
-                    new_on[p] = walls.on[i, q]
-        for q in range(c):
-            walls.s[i, q] = new_s[q]
-            for k in range(nh):
-                walls.h[i * kw + q, k] = new_h[q, k]
-            walls.on[i, q] = new_on[q]
-        walls.n[i] = c
-    return True
-
-
-@_jit
-def body_positions(x, pose, xb):
-    """Lab positions x (N, 2) into the chamber's body frame at ``pose``: fills xb (N, 2)."""
-    for i in range(x.shape[0]):
-        xb[i, 0], xb[i, 1] = body_from_lab(x[i, 0], x[i, 1], pose.c, pose.s, pose.ox, pose.oy)
-
-
 @_jit
 def rebuild(b, s, nbr, pairs, walls, counters, normal):
     """Neighbour list and wall candidates for the trial positions ``s.xt`` (N, 2) and the
@@ -537,59 +221,6 @@ def rebuild(b, s, nbr, pairs, walls, counters, normal):
     counters[0] += 1
     counters[1] = count
     return DONE
-
-
-@_jit
-def partition(pairs, walls, ch, eg):
-    """Split the balls into len(ch.flag) chunks of about equal work (pairs + wall candidates + 1
-    a ball), list the edge pairs (j beyond the chunk of i) and, per chunk, the edge slots that
-    write to its balls. Returns False if there are more edge pairs than ``eg.q`` holds."""
-    nch = ch.flag.shape[0]
-    n = pairs.start.shape[0] - 1
-    bounds = ch.bounds
-    bounds[0], bounds[nch] = 0, n
-    if nch == 1:
-        eg.start[:] = 0
-        eg.ghost_start[:] = 0
-        return True
-    total = pairs.start[n] + n + walls.n.sum()
-    c, work = 1, 0
-    for i in range(n):
-        while c < nch and work * nch >= c * total:
-            bounds[c] = i
-            c += 1
-        work += pairs.start[i + 1] - pairs.start[i] + 1 + walls.n[i]
-    while c < nch:
-        bounds[c] = n
-        c += 1
-    owner = np.empty(n, np.int64)
-    for c in range(nch):
-        owner[bounds[c]:bounds[c + 1]] = c
-    cap = eg.q.shape[0]
-    e = 0
-    count = np.zeros(nch + 1, np.int64)
-    for c in range(nch):
-        eg.start[c] = e
-        hi = bounds[c + 1]
-        for i in range(bounds[c], hi):
-            for q in range(pairs.start[i], pairs.start[i + 1]):
-                j = pairs.j[q]
-                if j >= hi:
-                    if e < cap:
-                        eg.q[e], eg.i[e] = q, i
-                    count[owner[j] + 1] += 1
-                    e += 1
-    eg.start[nch] = e
-    if e > cap:
-        return False
-    for c in range(nch):
-        count[c + 1] += count[c]
-    eg.ghost_start[:] = count
-    for k in range(e):  # by the chunk of j, in pair order
-        t = owner[pairs.j[eg.q[k]]]
-        eg.ghost[count[t]] = k
-        count[t] += 1
-    return True
 
 
 # --- forces --------------------------------------------------------------------------------------
@@ -1027,52 +658,6 @@ def _trial_pass(dt, b, s, pose, ref, limit2, ch):
 edge_pass, edge_pass_threaded = _jit(_edge_pass), _jit_parallel(_edge_pass)
 chunk_pass_threaded = _jit_parallel(_chunk_pass)
 trial_pass, trial_pass_threaded = _jit(_trial_pass), _jit_parallel(_trial_pass)
-
-
-@_jit
-def open_logs(log, rec, pairs, kw, ch):
-    """Where each chunk writes this step: impact and contact rows from its own offset (room for
-    all its pairs and wall candidates), its largest overlap from the log's."""
-    for c in range(ch.flag.shape[0]):
-        lo = ch.bounds[c]
-        ch.imp_n[c] = log.imp_n[0] + pairs.start[lo] + lo * kw
-        if rec is not None:
-            ch.rec_n[c] = rec.n[0] + pairs.start[lo] + lo * kw
-        ch.overlap[c] = log.diag[2]
-
-
-@_jit
-def merge_logs(log, rec, pairs, kw, ch, wl, mur):
-    """The chunks' rows moved together in chunk order, the chamber's work terms summed in ball
-    order, the largest overlap taken: what one serial loop would have written (the caller has
-    checked that every chunk's rows fit: :func:`run_steps`)."""
-    nch = ch.flag.shape[0]
-    diag = log.diag
-    k = log.imp_n[0]
-    kr = rec.n[0] if rec is not None else 0
-    for c in range(nch):
-        lo = ch.bounds[c]
-        for row in range(log.imp_n[0] + pairs.start[lo] + lo * kw, ch.imp_n[c]):
-            if row != k:
-                log.imp[k, :] = log.imp[row, :]
-            k += 1
-        if rec is not None:
-            for row in range(rec.n[0] + pairs.start[lo] + lo * kw, ch.rec_n[c]):
-                if row != kr:
-                    rec.rows[kr, :] = rec.rows[row, :]
-                kr += 1
-        if nch > 1:
-            for p in range(lo * kw, lo * kw + wl.n[c]):
-                row = wl.row[p]
-                diag[0] += wl.work[row, 0]
-                diag[1] -= wl.work[row, 1]
-                if mur is not None:
-                    diag[0] += wl.work[row, 2]
-                    diag[1] -= wl.work[row, 3]
-        diag[2] = max(diag[2], ch.overlap[c])
-    log.imp_n[0] = k
-    if rec is not None:
-        rec.n[0] = kr
 
 
 @_jit
