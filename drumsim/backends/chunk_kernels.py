@@ -44,14 +44,15 @@ EDGE_CONTACT, EDGE_FIRST, EDGE_ENDED = 1, 2, 4  # edge_flag bits
 
 def make_chunks(n: int, kw: int, threads: int, edges: int) -> tuple:
     """Empty (Chunks, Edges, WallLog) for n balls, kw wall candidates a ball, ``threads`` chunks and
-    room for ``edges`` edge pairs (one chunk: no edges, no wall log)."""
+    room for ``edges`` edge pairs; one chunk: Edges None (the kernels compile their edge-pair
+    handling out) and an empty wall log."""
     t = max(1, int(threads))
     e = edges if t > 1 else 0
     w = n * kw if t > 1 else 0
     i64 = np.int64
     return (Chunks(np.zeros(t + 1, i64), np.zeros(t, np.uint8), np.zeros(t, i64), np.zeros(t, i64), np.zeros(t)),
             Edges(np.zeros(t + 1, i64), np.zeros(e, i64), np.zeros(e, i64), np.zeros(e, np.uint8), np.zeros((e, 8)),
-                  np.zeros(t + 1, i64), np.zeros(e, i64)),
+                  np.zeros(t + 1, i64), np.zeros(e, i64)) if t > 1 else None,
             WallLog(np.zeros(t, i64), np.zeros(w, i64), np.zeros((w, 4))))
 
 
@@ -64,9 +65,7 @@ def partition(pairs, walls, ch, eg):
     n = pairs.start.shape[0] - 1
     bounds = ch.bounds
     bounds[0], bounds[nch] = 0, n
-    if nch == 1:
-        eg.start[:] = 0
-        eg.ghost_start[:] = 0
+    if eg is None:  # one chunk (:func:`make_chunks`)
         return True
     total = pairs.start[n] + n + walls.n.sum()
     c, work = 1, 0

@@ -694,7 +694,7 @@ class HertzBackend(Backend):
         k, (ch, eg, wl) = self._k, self._chunks
         n, kw = self.wc_s.shape
         if len(ch.flag) != self.threads or (self.threads > 1 and len(wl.row) != n * kw):
-            self._chunks = k.make_chunks(n, kw, self.threads, max(len(eg.q), 1024, n // 4))
+            self._chunks = k.make_chunks(n, kw, self.threads, max(len(eg.q) if eg is not None else 0, 1024, n // 4))
         return self._chunks
 
     @staticmethod

@@ -351,109 +351,120 @@ def edge_reactions(c, acc, alpha, nbj, mur, eg):
 @_jit
 def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub):
     """Ball-ball contacts at time t, with the step's positions ``s.xt`` and predicted velocities
-    ``s.vp``, ``s.wp``; the pairs' history updated. ``edges`` True: chunk c's edge pairs (j in a
-    later chunk), their forces into their slots (:class:`Edges`), what is recorded of them left for
-    the rows; False: chunk c's rows, forces [N] and torques [N m] added to b.acc and b.alpha of
-    both balls (an edge pair's from its slot), new contacts recorded into ``imp`` from row
-    ``ch.imp_n[c]`` and, with ``rec``, finished ones. One loop for both, so that the physics is
-    written once: a helper taking arrays pays their reference counts at every call (a per-pair
-    helper measured 60x slower)."""
+    ``s.vp``, ``s.wp``; the pairs' history updated. ``edges`` an :class:`Edges`: chunk c's edge
+    pairs (j in a later chunk), their forces into their slots, what is recorded of them left for
+    the rows; None: chunk c's rows, forces [N] and torques [N m] added to b.acc and b.alpha of
+    both balls (an edge pair's from its slot in ``eg``), new contacts recorded into ``imp`` from
+    row ``ch.imp_n[c]`` and, with ``rec``, finished ones. ``eg`` None: one chunk, no edge pairs.
+    Both are types, not values, so that numba compiles each case apart (the one-chunk rows test
+    for no edge pair: measured 6 % of the contact loop at N = 2000, and a flat loop over the pair
+    rows ~13 % slower than this one over balls and their rows). One loop for all three, so that
+    the physics is written once: a helper taking arrays pays their reference counts at every
+    call (a per-pair helper measured 60x slower)."""
     x, r, mat, acc, alpha = s.xt, b.r, b.mat, b.acc, b.alpha
     v, w = s.vp, s.wp
     start, nbj, hist, on, pk = pairs.start, pairs.j, pairs.h, pairs.on, pairs.k
-    edge_q, edge_i, f, flags = eg.q, eg.i, eg.f, eg.flag
     imp_n = ch.imp_n[c:c + 1]
     rec_n = ch.rec_n[c:c + 1]
     lo, hi = ch.bounds[c], ch.bounds[c + 1]
-    if edges:
-        k0, k1 = eg.start[c], eg.start[c + 1]
-    else:
-        k0, k1 = start[lo], start[hi]
-    e = eg.start[c]  # the rows' next edge slot
+    e = 0  # the rows' next edge slot
+    if eg is not None:
+        e = eg.start[c]
     top = ch.overlap[c]
-    i = lo
-    for k in range(k0, k1):
-        if edges:
-            q, i = edge_q[k], edge_i[k]
+    # ball i's row of pairs q0..q1-1; with ``edges``, an edge pair alone (its slot k)
+    if edges is not None:
+        n_rows = edges.start[c + 1] - edges.start[c]
+    else:
+        n_rows = hi - lo
+    k = 0
+    for row in range(n_rows):
+        if edges is not None:
+            k = edges.start[c] + row
+            i, q0 = edges.i[k], edges.q[k]
+            q1 = q0 + 1
         else:
-            q = k
-            while q >= start[i + 1]:
-                i += 1
-        j = nbj[q]
-        if not edges and j >= hi:  # an edge pair (last in its row): its force is in slot e
-            flag = flags[e]
-            if rec is not None:
-                if flag & EDGE_ENDED:
-                    _record_end(rec.rows, rec_n, hist, q, t, i, j, 0)
-            if flag & EDGE_CONTACT:
-                if flag & EDGE_FIRST:
-                    record_impact(imp, imp_n, t, i, j, 0, f[e, 5], f[e, 6], f[e, 7])
-                acc[i, 0] += f[e, 0]
-                acc[i, 1] += f[e, 1]
-                alpha[i] -= f[e, 2]
-                if mur is not None:
-                    alpha[i] += f[e, 4]
-            e += 1
-            continue
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        rs = r[i] + r[j]
-        d2 = dx * dx + dy * dy
-        if d2 >= rs * rs:
-            ended = on[q] != 0
-            on[q] = 0
-            hist[q, 0] = 0.0
-            if edges:
-                flags[k] = EDGE_ENDED if ended else 0
-            elif rec is not None:
-                if ended:
-                    _record_end(rec.rows, rec_n, hist, q, t, i, j, 0)
-            continue
-        d = math.sqrt(d2)
-        delta = rs - d
-        nx, ny = dx / d, dy / d  # from j into i
-        tx, ty = -ny, nx
-        li, lj = contact_lever(r[i], delta), contact_lever(r[j], delta)
-        # contact-point velocity of i relative to j; w x (-l n) = -l w t, w x (l n) = l w t
-        ux = v[i, 0] - v[j, 0] - (li * w[i] + lj * w[j]) * tx
-        uy = v[i, 1] - v[j, 1] - (li * w[i] + lj * w[j]) * ty
-        vn = ux * nx + uy * ny
-        vt = ux * tx + uy * ty
-        first = on[q] == 0
-        if first:
-            on[q] = 1
-        a, cm = mat[i], mat[j]
-        rstar = pk[q, K_RSTAR]
-        fn, ft = constant_contact_force(hist, q, delta, vn, vt, rstar, pk[q, K_MSTAR], pk[q, K_N0], pk[q, K_DAMPING],
-                                        a, cm, normal, fric, dt, first, lub)
-        if rec is not None:
-            _record_step(hist, q, t, first, fn, ft, dt)
-        fx = fn * nx + ft * tx
-        fy = fn * ny + ft * ty
-        mr = 0.0
-        if mur is not None:
-            mr = rolling_resistance_torque(mur[a, cm], rstar, fn, w[i] - w[j], pk[q, K_IEFF], dt)
-        if edges:
-            flags[k] = EDGE_CONTACT | (EDGE_FIRST if first else 0)
-            f[k, 0], f[k, 1], f[k, 2], f[k, 3], f[k, 4] = fx, fy, li * ft, lj * ft, mr
-            # a contact can begin with the step's velocities already parting (a strong field force
-            # turned them within the step): it began at zero closing speed, as pymunk's rows say
-            f[k, 5], f[k, 6], f[k, 7] = max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny
-        else:
+            i = lo + row
+            q0, q1 = start[i], start[i + 1]
+        for q in range(q0, q1):
+            j = nbj[q]
+            if edges is None:
+                if eg is not None:
+                    if j >= hi:  # an edge pair (last in its row): its force is in slot e
+                        f, flag = eg.f, eg.flag[e]
+                        if rec is not None:
+                            if flag & EDGE_ENDED:
+                                _record_end(rec.rows, rec_n, hist, q, t, i, j, 0)
+                        if flag & EDGE_CONTACT:
+                            if flag & EDGE_FIRST:
+                                record_impact(imp, imp_n, t, i, j, 0, f[e, 5], f[e, 6], f[e, 7])
+                            acc[i, 0] += f[e, 0]
+                            acc[i, 1] += f[e, 1]
+                            alpha[i] -= f[e, 2]
+                            if mur is not None:
+                                alpha[i] += f[e, 4]
+                        e += 1
+                        continue
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            rs = r[i] + r[j]
+            d2 = dx * dx + dy * dy
+            if d2 >= rs * rs:
+                ended = on[q] != 0
+                on[q] = 0
+                hist[q, 0] = 0.0
+                if edges is not None:
+                    edges.flag[k] = EDGE_ENDED if ended else 0
+                elif rec is not None:
+                    if ended:
+                        _record_end(rec.rows, rec_n, hist, q, t, i, j, 0)
+                continue
+            d = math.sqrt(d2)
+            delta = rs - d
+            nx, ny = dx / d, dy / d  # from j into i
+            tx, ty = -ny, nx
+            li, lj = contact_lever(r[i], delta), contact_lever(r[j], delta)
+            # contact-point velocity of i relative to j; w x (-l n) = -l w t, w x (l n) = l w t
+            ux = v[i, 0] - v[j, 0] - (li * w[i] + lj * w[j]) * tx
+            uy = v[i, 1] - v[j, 1] - (li * w[i] + lj * w[j]) * ty
+            vn = ux * nx + uy * ny
+            vt = ux * tx + uy * ty
+            first = on[q] == 0
             if first:
-                record_impact(imp, imp_n, t, i, j, 0, max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny)  # as above
-            acc[i, 0] += fx
-            acc[i, 1] += fy
-            acc[j, 0] -= fx
-            acc[j, 1] -= fy
-            alpha[i] -= li * ft
-            alpha[j] -= lj * ft
+                on[q] = 1
+            a, cm = mat[i], mat[j]
+            rstar = pk[q, K_RSTAR]
+            fn, ft = constant_contact_force(hist, q, delta, vn, vt, rstar, pk[q, K_MSTAR], pk[q, K_N0],
+                                            pk[q, K_DAMPING], a, cm, normal, fric, dt, first, lub)
+            if rec is not None:
+                _record_step(hist, q, t, first, fn, ft, dt)
+            fx = fn * nx + ft * tx
+            fy = fn * ny + ft * ty
+            mr = 0.0
             if mur is not None:
-                alpha[i] += mr
-                alpha[j] -= mr
-        rmin = min(r[i], r[j])
-        if delta > top * rmin:  # a division only for a new largest overlap
-            top = delta / rmin
+                mr = rolling_resistance_torque(mur[a, cm], rstar, fn, w[i] - w[j], pk[q, K_IEFF], dt)
+            if edges is not None:
+                f = edges.f
+                edges.flag[k] = EDGE_CONTACT | (EDGE_FIRST if first else 0)
+                f[k, 0], f[k, 1], f[k, 2], f[k, 3], f[k, 4] = fx, fy, li * ft, lj * ft, mr
+                # a contact can begin with the step's velocities already parting (a strong field force
+                # turned them within the step): it began at zero closing speed, as pymunk's rows say
+                f[k, 5], f[k, 6], f[k, 7] = max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny
+            else:
+                if first:
+                    # as above
+                    record_impact(imp, imp_n, t, i, j, 0, max(0.0, -vn), x[i, 0] - li * nx, x[i, 1] - li * ny)
+                acc[i, 0] += fx
+                acc[i, 1] += fy
+                acc[j, 0] -= fx
+                acc[j, 1] -= fy
+                alpha[i] -= li * ft
+                alpha[j] -= lj * ft
+                if mur is not None:
+                    alpha[i] += mr
+                    alpha[j] -= mr
+            rmin = min(r[i], r[j])
+            if delta > top * rmin:  # a division only for a new largest overlap
+                top = delta / rmin
     ch.overlap[c] = top
 
 
@@ -624,8 +635,9 @@ def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, lo
         magnetic_forces(t, bt, s.vp, pose, magn, dt)
         t0 = _lap(clock, timed, T_MAGNETIC, t0)
     if normal is not None:
-        edge_reactions(c, acc, alpha, pairs.j, mur, eg)
-        ball_contacts(c, False, t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
+        if eg is not None:
+            edge_reactions(c, acc, alpha, pairs.j, mur, eg)
+        ball_contacts(c, None, t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
         wall_contacts(c, t, dt, b, s, pose, normal, fric, mur, walls, log.diag, log.imp, rec, ch, wl, lub)
         if parts is not None:  # rows after the chunk's own
             _parts.forces(t, dt, bt, s.vp, s.wp, pose, gx, gy, normal, fric, mur, walls, parts,
@@ -637,7 +649,7 @@ def chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, lo
 
 def _edge_pass(t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub):
     for c in prange(ch.flag.shape[0]):
-        ball_contacts(c, True, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub)
+        ball_contacts(c, eg, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch, eg, lub)
 
 
 def _chunk_pass(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, step, ref, limit2,
@@ -674,7 +686,8 @@ def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, n
     ref = (nbr.x_ref, nbr.xb, nbr.xb_ref)  # flat: a parallel loop takes tuples of arrays, not tuples of tuples
     open_logs(log, rec, pairs, kw, ch)
     if threaded is None:
-        edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
+        if eg is not None:
+            edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
         for c in range(ch.flag.shape[0]):
             chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, False,
                        ref, 0.0, pose, False, parts, lub, drag, elec, magn, None, False)
@@ -781,8 +794,9 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
         nxt = pose_at(path, k + 1) if more else pose
         first_row = log.imp_n[0]
         if threaded is None:
-            if eg.start[nch] > 0:
-                edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
+            if eg is not None:
+                if eg.start[nch] > 0:
+                    edge_pass(t, dt, b, s, normal, fric, mur, pairs, log.imp, rec, ch, eg, lub)
             for c in range(nch):
                 chunk_step(c, t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, log, rec, ch, eg, wl, True,
                            ref, limit2, nxt, more, parts, lub, drag, elec, magn, clock, timed)
