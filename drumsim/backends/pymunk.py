@@ -383,6 +383,9 @@ class PymunkBackend(Backend):
                                    np.ascontiguousarray(geom.convex, dtype=float), geom.material.astype(np.int64),
                                    geom.surface_class.astype(np.int64), self.mu_r)
             self._chamber_id = np.uint64(self.chamber.id)
+            # the kernel's work arrays, reused from step to step (grown when the arbiters outnumber them)
+            self._new_scratch = pymunk_kernels.new_scratch
+            self._scratch = self._new_scratch(max(1024, 4 * n), len(ids), n)
         self._buf_arb = batch.Buffer()
         self._torque = np.zeros(len(ids))  # [N m], rolling torques for the next step (0 for the chamber)
         self._buf_torque = batch.Buffer()
@@ -868,11 +871,13 @@ class PymunkBackend(Backend):
             af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
             if len(self._imp) - self._imp_n[0] < len(ai):
                 self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
+            if len(ai) > len(self._scratch[2]):
+                self._scratch = self._new_scratch(2 * len(ai), len(self._torque), self.n)
             if self.scene_parts is not None:
                 ai, af = self._part_arbiters(ai, af, state, h, t_end - (sub_n - 1 - sub) * h)
             work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
                              self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
-                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
+                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n, self._scratch)
             self._work += work
             self._ang_impulse += ang
             self._after_step(timed, c0, c1, h, first_row)

@@ -83,9 +83,10 @@ def _to_body(x, y, ch):
 
 
 @jit
-def _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, seg, bounds, conc, conv):
+def _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, cos_a, sin_a, seg, bounds, conc, conv):
     """(ball index, surface id, body-frame contact point) of arbiter k between a ball and the
-    chamber: the point where the ball's surface meets the normal, and the surface nearest it."""
+    chamber: the point where the ball's surface meets the normal, and the surface nearest it.
+    cos_a, sin_a: of the chamber's angle ch[2] (computed once a step)."""
     ia, ib, _, inl, _ = acols
     toward = 1.0  # the normal runs from A to B: from the ball to the wall if A is the ball
     if ai[k, ia] == chamber_id:
@@ -93,7 +94,8 @@ def _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, seg
     else:
         i = _body_index(table, ai[k, ia])
     lever = toward * radii[i]
-    qx, qy = _to_body(state[i, ox] + lever * af[k, inl], state[i, ox + 1] + lever * af[k, inl + 1], ch)
+    qx, qy = body_from_lab(state[i, ox] + lever * af[k, inl], state[i, ox + 1] + lever * af[k, inl + 1],
+                           cos_a, sin_a, ch[0], ch[1])
     return i, nearest_surface(qx, qy, seg, bounds, conc, conv), qx, qy
 
 
@@ -129,7 +131,7 @@ def momentum_balance(state, cols, vel_prev, m, inertia, n, gx, gy, h, ch):
 @jit
 def after_step(ai, af, acols, table, chamber_id, state, scols, vel_prev,
                m, inertia, radii, mat, gx, gy, ch, seg, bounds, conc, conv, surf_mat, surf_class, mu_r,
-               rolling, h, t, torque, imp, imp_n):
+               rolling, h, t, torque, imp, imp_n, scratch):
     """Reduce one pymunk step of length h [s] ending at time t [s].
 
     ai (M, *) uint64 / af (M, *) float64: the arbiter records, columns acols = (body A id, body B
@@ -138,24 +140,23 @@ def after_step(ai, af, acols, table, chamber_id, state, scols, vel_prev,
     (vel_prev is then overwritten with the new velocities). ch = (cx, cy, angle, vcx, vcy, omega):
     the chamber's pose after the step and its velocities during it. Writes new contacts as rows
     (t, i, j, kind, closing speed [m/s], x, y) into ``imp`` from ``imp_n[0]`` on (room for M rows),
-    and, with ``rolling``, the next step's torques [N m] into ``torque`` (N + 1,). Returns the
+    and, with ``rolling``, the next step's torques [N m] into ``torque`` (N + 1,). ``scratch``: the
+    work arrays of :func:`new_scratch`, reused from step to step (room for M arbiters). Returns the
     chamber's (work [J], angular impulse on it [N m s]).
     """
+    contrib, owner, new_rows, total, flagged = scratch
     n = radii.shape[0]
     ia, ib, ifirst, inl, ij = acols
     ox, ov, ow = scols
     work, ang = momentum_balance(state, scols, vel_prev, m, inertia, n, gx, gy, h, ch)
     n_arb = ai.shape[0]
-    # new wall contacts, held back until every arbiter is seen: a ball crossing the joint of two
-    # segments of a polygonised circle touches a new segment of the surface it already touches,
-    # which is no impact (the Hertz backend sees one surface there)
-    new_k = np.empty(n_arb, np.int64)
-    new_i = np.empty(n_arb, np.int64)
-    new_s = np.empty(n_arb, np.int64)
+    cos_a, sin_a = math.cos(ch[2]), math.sin(ch[2])
+    # new wall contacts (rows k, i, s of new_rows), held back until every arbiter is seen: a ball
+    # crossing the joint of two segments of a polygonised circle touches a new segment of the
+    # surface it already touches, which is no impact (the Hertz backend sees one surface there)
     n_new = 0
-    contrib = np.empty(2 * n_arb if rolling else 0)
-    owner = np.empty(2 * n_arb if rolling else 0, np.int64)
     n_c = 0
+    big = 0.0  # the largest |torque term|, for the fixed-point sum
     for k in range(n_arb):
         first = ai[k, ifirst] != 0
         if not (first or rolling):
@@ -182,26 +183,29 @@ def after_step(ai, af, acols, table, chamber_id, state, scols, vel_prev,
                     contrib[n_c], owner[n_c] = mr, i
                     contrib[n_c + 1], owner[n_c + 1] = -mr, j
                     n_c += 2
+                    big = max(big, abs(mr))
             continue
-        i, sid, qx, qy = _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch,
+        i, sid, qx, qy = _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, cos_a, sin_a,
                                        seg, bounds, conc, conv)
         if first:
-            new_k[n_new], new_i[n_new], new_s[n_new] = k, i, sid
+            new_rows[n_new, 0], new_rows[n_new, 1], new_rows[n_new, 2] = k, i, sid
             n_new += 1
         if rolling:
             mu = mu_r[mat[i], surf_mat[sid]]
             jn = _normal_impulse(af, k, ij, inl)
             if mu > 0.0 and jn > 0.0:
                 kappa = surface_contact(qx, qy, sid, seg, conc, conv)[3]
-                contrib[n_c], owner[n_c] = rolling_resistance_torque(
-                    mu, effective_radius(radii[i], kappa), jn / h, state[i, ow] - ch[5], inertia[i], h), i
+                mr = rolling_resistance_torque(mu, effective_radius(radii[i], kappa), jn / h, state[i, ow] - ch[5],
+                                               inertia[i], h)
+                contrib[n_c], owner[n_c] = mr, i
                 n_c += 1
+                big = max(big, abs(mr))
     if n_new:
         _record_wall_contacts(ai, af, acols, table, chamber_id, state, scols, vel_prev, radii,
-                              ch, seg, bounds, conc, conv, surf_class, t, new_k[:n_new], new_i[:n_new], new_s[:n_new],
+                              ch, cos_a, sin_a, seg, bounds, conc, conv, surf_class, t, new_rows[:n_new], flagged,
                               imp, imp_n)
     if rolling:
-        _sum_torques(contrib[:n_c], owner[:n_c], torque)
+        _sum_torques_into(contrib[:n_c], owner[:n_c], big, total, torque)
     for i in range(n + 1):
         vel_prev[i, 0] = state[i, ov]
         vel_prev[i, 1] = state[i, ov + 1]
@@ -209,21 +213,30 @@ def after_step(ai, af, acols, table, chamber_id, state, scols, vel_prev,
     return work, -ang
 
 
+def new_scratch(n_arbiters, n_bodies, n_balls):
+    """Work arrays of :func:`after_step` with room for ``n_arbiters`` arbiters: rolling torque
+    terms and their balls (2 M,), new wall contacts (M, 3) int64, fixed-point torque sums
+    (``n_bodies``,) int64 and a flag per ball (``n_balls``,) that is all False between steps."""
+    return (np.zeros(2 * n_arbiters), np.zeros(2 * n_arbiters, np.int64), np.zeros((n_arbiters, 3), np.int64),
+            np.zeros(n_bodies, np.int64), np.zeros(n_balls, np.bool_))
+
+
 @jit
 def _record_wall_contacts(ai, af, acols, table, chamber_id, state, scols, vel_prev, radii,
-                          ch, seg, bounds, conc, conv, surf_class, t, new_k, new_i, new_s, imp, imp_n):
-    """Impact rows for the new ball-wall arbiters (k, ball i, surface s), except where ball i
-    already touches surface s through another arbiter, or twice anew."""
+                          ch, cos_a, sin_a, seg, bounds, conc, conv, surf_class, t, new_rows, flagged, imp, imp_n):
+    """Impact rows for the new ball-wall arbiters (rows k, ball i, surface s of ``new_rows``),
+    except where ball i already touches surface s through another arbiter, or twice anew.
+    ``flagged`` (N,) bool: all False on entry and on return; the third column of new_rows is
+    set to -1 where a row is dropped."""
     ia, ib, ifirst, _, _ = acols
     ox = scols[0]
-    n = radii.shape[0]
-    keep = np.ones(new_k.shape[0], np.bool_)
-    flagged = np.zeros(n, np.bool_)
-    for q in range(new_k.shape[0]):
-        flagged[new_i[q]] = True
+    n_new = new_rows.shape[0]
+    for q in range(n_new):
+        flagged[new_rows[q, 1]] = True
+    for q in range(n_new):
         for p in range(q):
-            if new_i[p] == new_i[q] and new_s[p] == new_s[q]:
-                keep[q] = False
+            if new_rows[p, 1] == new_rows[q, 1] and new_rows[p, 2] == new_rows[q, 2]:
+                new_rows[q, 0] = -1
     for k in range(ai.shape[0]):
         ida, idb = ai[k, ia], ai[k, ib]
         if ai[k, ifirst] != 0 or (ida != chamber_id and idb != chamber_id):
@@ -231,19 +244,20 @@ def _record_wall_contacts(ai, af, acols, table, chamber_id, state, scols, vel_pr
         i = _body_index(table, idb if ida == chamber_id else ida)
         if not flagged[i]:
             continue
-        sid = _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, seg, bounds, conc, conv)[1]
-        for q in range(new_k.shape[0]):
-            if new_i[q] == i and new_s[q] == sid:
-                keep[q] = False
-    c, s = math.cos(ch[2]), math.sin(ch[2])
-    for q in range(new_k.shape[0]):
-        if not keep[q]:
+        sid = _wall_arbiter(ai, af, k, acols, table, chamber_id, state, ox, radii, ch, cos_a, sin_a,
+                            seg, bounds, conc, conv)[1]
+        for q in range(n_new):
+            if new_rows[q, 1] == i and new_rows[q, 2] == sid:
+                new_rows[q, 0] = -1
+    for q in range(n_new):
+        flagged[new_rows[q, 1]] = False
+        if new_rows[q, 0] < 0:
             continue
-        i, sid = new_i[q], new_s[q]
+        i, sid = new_rows[q, 1], new_rows[q, 2]
         x, y = state[i, ox], state[i, ox + 1]
-        bx, by = _to_body(x, y, ch)
+        bx, by = body_from_lab(x, y, cos_a, sin_a, ch[0], ch[1])
         dist, nbx, nby, _ = surface_contact(bx, by, sid, seg, conc, conv)
-        nx, ny = lab_from_body(nbx, nby, c, s)  # from the wall into the ball, lab frame
+        nx, ny = lab_from_body(nbx, nby, cos_a, sin_a)  # from the wall into the ball, lab frame
         li = contact_lever(radii[i], radii[i] - dist)
         px, py = x - li * nx, y - li * ny
         wvx, wvy = rigid_point_velocity(px, py, ch[0], ch[1], ch[3], ch[4], ch[5])  # wall velocity at p
@@ -253,17 +267,25 @@ def _record_wall_contacts(ai, af, acols, table, chamber_id, state, scols, vel_pr
 
 @jit
 def _sum_torques(contrib, owner, torque):
-    """torque[i] = the sum of contrib over owner == i, independent of the order of the terms:
-    in whole quanta of 2^-52 of the largest term (truncated), so that 2^10 terms cannot overflow."""
-    torque[:] = 0.0
+    """torque[i] = the sum of contrib over owner == i, independent of the order of the terms
+    (:func:`_sum_torques_into`)."""
     big = 0.0
     for c in range(contrib.shape[0]):
         big = max(big, abs(contrib[c]))
+    _sum_torques_into(contrib, owner, big, np.zeros(torque.shape[0], np.int64), torque)
+
+
+@jit
+def _sum_torques_into(contrib, owner, big, total, torque):
+    """torque[i] = the sum of contrib over owner == i, independent of the order of the terms:
+    in whole quanta of 2^-52 of the largest term ``big`` = max |contrib| (truncated), so that
+    2^10 terms cannot overflow. ``total``: int64 work array of torque's length."""
+    torque[:] = 0.0
     if big == 0.0:
         return
     exponent = math.frexp(big)[1]
     to_quanta, quantum = math.ldexp(1.0, 52 - exponent), math.ldexp(1.0, exponent - 52)  # exact
-    total = np.zeros(torque.shape[0], np.int64)
+    total[:] = 0
     for c in range(contrib.shape[0]):
         total[owner[c]] += np.int64(contrib[c] * to_quanta)
     for i in range(torque.shape[0]):
