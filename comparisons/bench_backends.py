@@ -12,6 +12,12 @@ momentum balance, impact records). The row with rolling resistance is the bundle
 extra cost over the row without is the price of that effect (a torque written to every ball
 every step, and every arbiter's impulse read), which raw pymunk would pay too to have it.
 
+"raw pymunk + batch I/O" steps another copy of that space and does, around each step, only the
+bulk transfers the adapter needs for rolling resistance (``pymunk.batch``: a torque written to
+every body, the bodies' position, velocity and spin read, every arbiter's bodies, first-contact
+flag, normal and impulse read) and nothing with them: the floor that any adapter built on
+``pymunk.batch`` pays for that effect before it computes anything.
+
 Timing: this process's CPU seconds (``time.process_time``). The machine is shared and its speed
 drifts by tens of per cent within a minute, so the three pymunk runs take turns in ``--chunks``
 short chunks and each is timed over the sum of its chunks: the ratios between them are measured
@@ -56,37 +62,34 @@ def timed(backend, span: float) -> tuple[float, int]:
 
 
 def raw_copy(adapter):
-    """The adapter's bed now, in a fresh space with the same settings, and its step."""
-    import pymunk
-
-    m = adapter.meta()
-    src = adapter.space
-    space = pymunk.Space()
-    space.iterations = src.iterations
-    space.gravity = src.gravity
-    space.collision_slop, space.collision_bias = src.collision_slop, src.collision_bias
-    space.collision_persistence = src.collision_persistence
-    if m["spatial_hash"]:
-        space.use_spatial_hash(m["spatial_hash_cell"], max(1000, 10 * adapter.n))
-    if m["solver"] == "auto":
-        space.solver_mode = pymunk.SolverMode.AUTO
-    for b in adapter.bodies:
-        body = pymunk.Body(b.mass, b.moment)
-        body.position, body.velocity, body.angular_velocity = b.position, b.velocity, b.angular_velocity
-        (s,) = b.shapes
-        c = pymunk.Circle(body, s.radius)
-        c.elasticity, c.friction = s.elasticity, s.friction
-        space.add(body, c)
-    chamber = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-    chamber.position, chamber.angle = adapter.chamber.position, adapter.chamber.angle
+    """The adapter's bed now, in a fresh space with the same settings (PymunkBackend.raw_space),
+    the chamber turning at the scene's rate, and its step."""
+    space = adapter.raw_space()
+    chamber = next(b for b in space.bodies if b.body_type == b.KINEMATIC)
     chamber.angular_velocity = float(adapter.scene.motion.angular_velocity(adapter.time))
-    walls = []
-    for s in adapter.chamber.shapes:
-        w = pymunk.Segment(chamber, s.a, s.b, s.radius)
-        w.elasticity, w.friction = s.elasticity, s.friction
-        walls.append(w)
-    space.add(chamber, *walls)
-    return space, m["pymunk_dt"]
+    return space, adapter.meta()["pymunk_dt"]
+
+
+def batch_io_step(space, h: float, n_bodies: int):
+    """A step of ``space`` with the adapter's bulk transfers around it, as a function of no arguments."""
+    import pymunk.batch as batch
+
+    B, A = batch.BodyFields, batch.ArbiterFields
+    body_fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+    arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL | A.TOTAL_IMPULSE
+    torque = np.zeros(n_bodies)  # zeros: the write costs the same whatever the values
+    buf_torque, buf_bodies, buf_arb = batch.Buffer(), batch.Buffer(), batch.Buffer()
+    buf_torque.set_float_buf(torque)
+
+    def step():
+        batch.set_space_bodies(space, B.TORQUE, buf_torque)
+        space.step(h)
+        buf_bodies.clear()
+        batch.get_space_bodies(space, body_fields, buf_bodies)
+        buf_arb.clear()
+        batch.get_space_arbiters(space, arb_fields, buf_arb)
+
+    return step
 
 
 def settled(cls, scene, balls, settle: float):
@@ -109,8 +112,9 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
         rolling = settled(cls, scene, balls, settle)
         bare = settled(cls, replace(scene, effects=tuple(e for e in scene.effects if e != "rolling")), balls, settle)
         space, h = raw_copy(bare)
+        io_step = batch_io_step(raw_copy(bare)[0], h, len(bare.bodies) + 1)
         sub = bare.meta()["substeps"]
-        acc = {"rolling": [0.0, 0], "bare": [0.0, 0], "raw": [0.0, 0]}
+        acc = {"rolling": [0.0, 0], "bare": [0.0, 0], "raw": [0.0, 0], "io": [0.0, 0]}
         for _ in range(chunks):  # take turns, so that all three see the same machine
             for name, sim in (("bare", bare), ("rolling", rolling)):
                 wall, steps = timed(sim, spans["pymunk"] / chunks)
@@ -122,11 +126,17 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
                 space.step(h)
             acc["raw"][0] += time.process_time() - t0
             acc["raw"][1] += steps
+            t0 = time.process_time()
+            for _ in range(steps * sub):
+                io_step()
+            acc["io"][0] += time.process_time() - t0
+            acc["io"][1] += steps
         rows.append(dict(backend="pymunk (drumsim)", n=n, dt=rolling.dt, steps=acc["rolling"][1],
                          wall=acc["rolling"][0]))
         rows.append(dict(backend="pymunk (drumsim, no rolling)", n=n, dt=bare.dt, steps=acc["bare"][1],
                          wall=acc["bare"][0]))
         rows.append(dict(backend="pymunk (raw)", n=n, dt=bare.dt, steps=acc["raw"][1], wall=acc["raw"][0]))
+        rows.append(dict(backend="pymunk (raw + batch I/O)", n=n, dt=bare.dt, steps=acc["io"][1], wall=acc["io"][0]))
         print(f"  N = {n} done", file=sys.stderr)
     for row in rows:
         row["particle_steps_per_s"] = row["n"] * row["steps"] / row["wall"]
@@ -141,12 +151,13 @@ def table(rows) -> str:
     raw = {r["n"]: r for r in rows if r["backend"] == "pymunk (raw)"}
     for r in rows:
         over = ""
-        if r["backend"].startswith("pymunk (drumsim") and r["n"] in raw:
+        if r["backend"].startswith(("pymunk (drumsim", "pymunk (raw +")) and r["n"] in raw:
             over = f"{(raw[r['n']]['particle_steps_per_s'] / r['particle_steps_per_s'] - 1) * 100:+.0f} %"
         out.append(f"{r['backend']:<29} {r['n']:>6} {r['dt']:>10.3g} {r['steps']:>7} {r['wall']:>9.2f} "
                    f"{r['particle_steps_per_s']:>17.3g} {r['sim_s_per_wall_s']:>15.3g} {over:>16}")
     out.append("over raw pymunk: the adapter's cost per step; 'no rolling' is the same physics as raw pymunk "
-               "(the adapter's own overhead), the bundled scene adds rolling resistance")
+               "(the adapter's own overhead), the bundled scene adds rolling resistance; 'raw + batch I/O': raw "
+               "pymunk with only the bulk transfers rolling resistance needs (the floor of an adapter on pymunk.batch)")
     return "\n".join(out)
 
 
@@ -164,7 +175,7 @@ def plot(rows, path: str) -> None:
         axes[0].loglog(n, [r["particle_steps_per_s"] for r in sel], "o-", color=colour[name], label=name)
         axes[1].loglog(n, [r["sim_s_per_wall_s"] for r in sel], "o-", color=colour[name], label=name)
     raw = {r["n"]: r["particle_steps_per_s"] for r in rows if r["backend"] == "pymunk (raw)"}
-    for name in ("pymunk (drumsim, no rolling)", "pymunk (drumsim)"):
+    for name in ("pymunk (drumsim, no rolling)", "pymunk (drumsim)", "pymunk (raw + batch I/O)"):
         sel = [r for r in rows if r["backend"] == name and r["n"] in raw]
         axes[2].semilogx([r["n"] for r in sel], [100 * (raw[r["n"]] / r["particle_steps_per_s"] - 1) for r in sel],
                          "o-", color=colour.get(name), label=name)

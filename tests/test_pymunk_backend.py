@@ -259,33 +259,6 @@ def test_a_scene_without_contact_pays_for_no_contact_code():
     np.testing.assert_allclose(r.velocities[:, 0], v0 + np.outer(r.times, scene.gravity), atol=1e-9)
 
 
-def _raw_space(b):
-    """A fresh pymunk space with the adapter b's settings, bodies and shapes, and nothing else."""
-    import pymunk
-
-    m, src = b.meta(), b.space
-    space = pymunk.Space()
-    space.iterations, space.gravity = src.iterations, src.gravity
-    space.collision_slop, space.collision_bias = src.collision_slop, src.collision_bias
-    space.collision_persistence = src.collision_persistence
-    space.use_spatial_hash(m["spatial_hash_cell"], max(1000, 10 * b.n))
-    space.solver_mode = src.solver_mode
-    for body in b.bodies:
-        copy = pymunk.Body(body.mass, body.moment)
-        copy.position, copy.velocity, copy.angular_velocity = body.position, body.velocity, body.angular_velocity
-        (s,) = body.shapes
-        c = pymunk.Circle(copy, s.radius)
-        c.elasticity, c.friction = s.elasticity, s.friction
-        space.add(copy, c)
-    chamber = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-    chamber.position, chamber.angle = b.chamber.position, b.chamber.angle
-    walls = [pymunk.Segment(chamber, s.a, s.b, s.radius) for s in b.chamber.shapes]
-    for w, s in zip(walls, b.chamber.shapes):
-        w.elasticity, w.friction = s.elasticity, s.friction
-    space.add(chamber, *walls)
-    return space
-
-
 def test_the_adapters_reads_leave_pymunks_trajectory_bit_identical():
     """A drum at rest without rolling resistance: the adapter only reads pymunk's state and
     arbiters (pymunk.batch) and reduces them, so its balls must follow raw pymunk stepping the
@@ -293,7 +266,7 @@ def test_the_adapters_reads_leave_pymunks_trajectory_bit_identical():
     scene = load_scene("rolling")
     scene = replace(scene, motion=Motion(), effects=tuple(e for e in scene.effects if e != "rolling"))
     b = build(scene)
-    raw = _raw_space(b)
+    raw = b.raw_space()
     for _ in range(300):  # 0.1 s: the bed falls and settles, every ball in contact
         b.advance(b.time + b.dt)
         raw.step(b.meta()["pymunk_dt"])

@@ -497,6 +497,39 @@ class PymunkBackend(Backend):
                 body.velocity = ((target[0] - pos.x) / dt, (target[1] - pos.y) / dt)
                 body.angular_velocity = (th + a - body.angle) / dt
 
+    def raw_space(self):
+        """A fresh pymunk space with this run's settings (iterations, gravity, slop, bias,
+        persistence, spatial hash, solver), the balls as they are now and the chamber's shapes at
+        its pose, and nothing of the adapter (no torques, no reads, no handlers, no parts): what raw
+        pymunk steps in ``comparisons/bench_backends.py`` and in the tests that compare with it."""
+        pm, src = self._pm, self.space
+        space = pm.Space()
+        space.iterations, space.gravity = src.iterations, src.gravity
+        space.collision_slop, space.collision_bias = src.collision_slop, src.collision_bias
+        space.collision_persistence = src.collision_persistence
+        if self.option_values["spatial_hash"] and self.n:
+            space.use_spatial_hash(2.0 * float(self.r.mean()), max(1000, 10 * self.n))
+        space.solver_mode = src.solver_mode
+        for b in self.bodies:
+            body = pm.Body(b.mass, b.moment)
+            body.position, body.velocity, body.angular_velocity = b.position, b.velocity, b.angular_velocity
+            shapes = []
+            for s in b.shapes:
+                c = pm.Circle(body, s.radius)
+                c.elasticity, c.friction = s.elasticity, s.friction
+                shapes.append(c)
+            space.add(body, *shapes)
+        chamber = pm.Body(body_type=pm.Body.KINEMATIC)
+        chamber.position, chamber.angle = self.chamber.position, self.chamber.angle
+        walls = []
+        for s in self.chamber.shapes:
+            w = pm.Segment(chamber, s.a, s.b, s.radius) if isinstance(s, pm.Segment) else \
+                pm.Circle(chamber, s.radius, s.offset)
+            w.elasticity, w.friction = s.elasticity, s.friction
+            walls.append(w)
+        space.add(chamber, *walls)
+        return space
+
     def take_part_contacts(self):
         from ..result import PartContacts
 
