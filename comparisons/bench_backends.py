@@ -26,6 +26,7 @@ under the same conditions.
     python comparisons/bench_backends.py            # N = 500, 2000, 8000
     python comparisons/bench_backends.py --quick    # N = 200, 500
     python comparisons/bench_backends.py --plot comparisons/bench_backends.png
+    python comparisons/bench_backends.py --breakdown 400   # where the adapter's step goes
 """
 from __future__ import annotations
 
@@ -144,6 +145,42 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
     return rows
 
 
+def breakdown(sizes, settle: float, steps: int) -> str:
+    """Where the adapter's step goes, rolling on: each pymunk call and the kernel timed in place
+    (CPU seconds, wrapped), the rest (Python, the chamber's pose) by difference, as % of space.step."""
+    import types
+
+    out = [f"{'N':>6} " + " ".join(f"{k:>12}" for k in ("torque write", "body read", "arbiter read", "kernel",
+                                                          "rest", "total"))]
+    for n in sizes:
+        scene = replace(drum_with(n), initial=replace(load_scene("rolling").initial, settle_time=settle))
+        sim = settled(get_backend("pymunk"), scene, initial_balls(scene, 0), settle)
+        spent = dict.fromkeys(("step", "torque write", "body read", "arbiter read", "kernel"), 0.0)
+
+        def clocked(name, f):
+            def g(*a):
+                t0 = time.process_time()
+                out = f(*a)
+                spent[name] += time.process_time() - t0
+                return out
+            return g
+
+        b = sim._batch  # the adapter's own calls, wrapped where it makes them
+        sim._batch = types.SimpleNamespace(BodyFields=b.BodyFields, get_space_bodies=clocked("body read", b.get_space_bodies),
+                                           get_space_arbiters=clocked("arbiter read", b.get_space_arbiters),
+                                           set_space_bodies=clocked("torque write", b.set_space_bodies))
+        sim._kern = clocked("kernel", sim._kern)
+        sim.space.step = clocked("step", sim.space.step)
+        t0 = time.process_time()
+        sim.advance(sim.time + steps * sim.dt)
+        total = time.process_time() - t0
+        rest = total - sum(spent.values())
+        cells = [spent[k] for k in ("torque write", "body read", "arbiter read", "kernel")] + [rest, total - spent["step"]]
+        out.append(f"{n:>6} " + " ".join(f"{100 * c / spent['step']:>10.1f} %" for c in cells))
+    out.append("% of pymunk's space.step in the same run (rolling scene); total: all the adapter adds")
+    return "\n".join(out)
+
+
 def table(rows) -> str:
     """The rows, with the cost per step of each pymunk row over raw pymunk's."""
     out = [f"{'backend':<29} {'N':>6} {'dt [s]':>10} {'steps':>7} {'CPU [s]':>9} {'particle-steps/s':>17} "
@@ -200,8 +237,13 @@ def main(argv=None) -> None:
     ap.add_argument("--span-hertz", type=float, default=0.002, help="timed simulated seconds for hertz")
     ap.add_argument("--chunks", type=int, default=12, help="turns the pymunk runs take over their span")
     ap.add_argument("--plot", help="write a plot to this file (.png)")
+    ap.add_argument("--breakdown", type=int, metavar="STEPS",
+                    help="instead: time each part of the adapter's step in place over STEPS steps")
     args = ap.parse_args(argv)
     sizes = args.sizes or ([200, 500] if args.quick else [500, 2000, 8000])
+    if args.breakdown:
+        print(breakdown(sizes, args.settle, args.breakdown))
+        return
     rows = bench(sizes, args.settle, {"pymunk": args.span_pymunk, "hertz": args.span_hertz}, args.chunks)
     print(table(rows))
     if args.plot:
