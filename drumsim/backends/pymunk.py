@@ -383,6 +383,9 @@ class PymunkBackend(Backend):
                                    np.ascontiguousarray(geom.convex, dtype=float), geom.material.astype(np.int64),
                                    geom.surface_class.astype(np.int64), self.mu_r)
             self._chamber_id = np.uint64(self.chamber.id)
+            # the kernel's work arrays, reused from step to step (grown when the arbiters outnumber them)
+            self._new_scratch = pymunk_kernels.new_scratch
+            self._scratch = self._new_scratch(max(1024, 4 * n), len(ids), n)
         self._buf_arb = batch.Buffer()
         self._torque = np.zeros(len(ids))  # [N m], rolling torques for the next step (0 for the chamber)
         self._buf_torque = batch.Buffer()
@@ -493,6 +496,39 @@ class PymunkBackend(Backend):
                 pos = body.position
                 body.velocity = ((target[0] - pos.x) / dt, (target[1] - pos.y) / dt)
                 body.angular_velocity = (th + a - body.angle) / dt
+
+    def raw_space(self):
+        """A fresh pymunk space with this run's settings (iterations, gravity, slop, bias,
+        persistence, spatial hash, solver), the balls as they are now and the chamber's shapes at
+        its pose, and nothing of the adapter (no torques, no reads, no handlers, no parts): what raw
+        pymunk steps in ``comparisons/bench_backends.py`` and in the tests that compare with it."""
+        pm, src = self._pm, self.space
+        space = pm.Space()
+        space.iterations, space.gravity = src.iterations, src.gravity
+        space.collision_slop, space.collision_bias = src.collision_slop, src.collision_bias
+        space.collision_persistence = src.collision_persistence
+        if self.option_values["spatial_hash"] and self.n:
+            space.use_spatial_hash(2.0 * float(self.r.mean()), max(1000, 10 * self.n))
+        space.solver_mode = src.solver_mode
+        for b in self.bodies:
+            body = pm.Body(b.mass, b.moment)
+            body.position, body.velocity, body.angular_velocity = b.position, b.velocity, b.angular_velocity
+            shapes = []
+            for s in b.shapes:
+                c = pm.Circle(body, s.radius)
+                c.elasticity, c.friction = s.elasticity, s.friction
+                shapes.append(c)
+            space.add(body, *shapes)
+        chamber = pm.Body(body_type=pm.Body.KINEMATIC)
+        chamber.position, chamber.angle = self.chamber.position, self.chamber.angle
+        walls = []
+        for s in self.chamber.shapes:
+            w = pm.Segment(chamber, s.a, s.b, s.radius) if isinstance(s, pm.Segment) else \
+                pm.Circle(chamber, s.radius, s.offset)
+            w.elasticity, w.friction = s.elasticity, s.friction
+            walls.append(w)
+        space.add(chamber, *walls)
+        return space
 
     def take_part_contacts(self):
         from ..result import PartContacts
@@ -868,11 +904,13 @@ class PymunkBackend(Backend):
             af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
             if len(self._imp) - self._imp_n[0] < len(ai):
                 self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
+            if len(ai) > len(self._scratch[2]):
+                self._scratch = self._new_scratch(2 * len(ai), len(self._torque), self.n)
             if self.scene_parts is not None:
                 ai, af = self._part_arbiters(ai, af, state, h, t_end - (sub_n - 1 - sub) * h)
             work, ang = kern(ai, af, self._acols, self._id_table, self._chamber_id, state, self._scols,
                              self._vel_prev, *self._kern_balls, self._ch, *self._kern_geometry, rolling, h,
-                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n)
+                             t_end - (sub_n - 1 - sub) * h, self._torque, self._imp, self._imp_n, self._scratch)
             self._work += work
             self._ang_impulse += ang
             self._after_step(timed, c0, c1, h, first_row)
