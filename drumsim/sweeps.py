@@ -305,6 +305,17 @@ class Job:
     keep_result: bool
 
 
+def _one_thread(job: Job) -> dict[str, Any]:
+    """The job's options, with ``threads=1`` where its backend has that option and the job does not
+    set it: a sweep already runs one job per core (and its CPU time is the job's thread's), and
+    results do not depend on the thread count."""
+    from .backends import get_backend
+
+    if "threads" in job.options or "threads" not in get_backend(job.backend).options:
+        return job.options
+    return {**job.options, "threads": 1}
+
+
 def execute(job: Job) -> dict[str, Any]:
     """Run ``job`` and return ``{"row": ..., "result": Result or None}``; the worker's function.
     An error becomes a row with status 'error' and the message; Ctrl-C, status 'interrupted'."""
@@ -318,7 +329,7 @@ def execute(job: Job) -> dict[str, Any]:
     result = None
     try:
         result = drumsim.run(scene_from_dict(job.scene), backend=job.backend, duration=job.duration,
-                             frame_dt=job.frame_dt, seed=job.seed, options=job.options, progress=False)
+                             frame_dt=job.frame_dt, seed=job.seed, options=_one_thread(job), progress=False)
         if result.meta.get("interrupted"):
             row["status"] = "interrupted"
         row.update(n_balls=result.n_balls, steps=result.meta.get("steps"), dt=result.meta.get("dt"))

@@ -310,3 +310,20 @@ def test_a_long_run_says_so_before_it_starts(monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a short run is not calibrated and does not warn
         drumsim.run(scene, duration=2e-5, frame_dt=2e-5, progress=False)
+
+
+def test_the_mindlin_laws_constants_give_the_papers_formulas():
+    """k_t = K_t sqrt(delta) and c_t = C_t delta^(1/4) (the per-pair constants the kernels keep)
+    against k_t = 8 G* sqrt(R* delta), c_t = gamma sqrt(2/3) sqrt(m* k_t) written out, over six
+    decades of overlap: equal to round-off (a few ulp of the two square roots moved)."""
+    from drumsim.effects.friction import (mindlin_coefficient, mindlin_stiffness, tangential_damping,
+                                          tangential_damping_coefficient)
+
+    g_star, r_star, m_star, gamma = 3.1e9, 2.5e-3, 4.2e-4, 0.37
+    kt0 = mindlin_coefficient(g_star, r_star)
+    ct0 = tangential_damping_coefficient(gamma, m_star, kt0)
+    for delta in np.geomspace(1e-10, 1e-4, 25):
+        kt = 8.0 * g_star * math.sqrt(r_star * delta)
+        assert mindlin_stiffness(kt0, math.sqrt(delta)) == pytest.approx(kt, rel=1e-14)
+        assert tangential_damping(ct0, math.sqrt(math.sqrt(delta))) == pytest.approx(
+            gamma * math.sqrt(2.0 / 3.0) * math.sqrt(m_star * kt), rel=1e-14)

@@ -77,19 +77,20 @@ def test_the_split_into_chunks_gives_the_one_chunk_run_bit_for_bit(monkeypatch):
     turn in this thread: the same serial kernel, so cheap; the parallel region is tested below."""
     from drumsim.backends.hertz import HertzBackend
 
-    one = bed(threads=1)
+    # the same numbering for every count ('auto' sorts on several threads only), renumbered often
+    one = bed(threads=1, sort_every=1)
     monkeypatch.setattr(HertzBackend, "_threaded", lambda self: (None, 0))
     for threads in (2, 3, 5):
-        many = bed(threads=threads)
+        many = bed(threads=threads, sort_every=1)
         assert many.meta["threads"] == threads
         assert_bit_identical(many, one)
 
 
 @pytest.mark.slow  # compiling the parallel kernels takes 1-2 CPU minutes
 def test_threads_give_the_one_thread_run_bit_for_bit():
-    one = bed(duration=0.004, threads=1)
+    one = bed(duration=0.004, threads=1, sort_every=1)
     for threads in (2, 3):  # 3: more chunks than numba has threads (2 on the test machines)
-        assert_bit_identical(bed(duration=0.004, threads=threads), one)
+        assert_bit_identical(bed(duration=0.004, threads=threads, sort_every=1), one)
 
 
 def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
@@ -97,6 +98,7 @@ def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
     plain effect functions for the pair's balls, after renumberings have moved the balls."""
     from drumsim.backends.hertz import HertzBackend
     from drumsim.effects.contact import damping_coefficient, effective_mass, effective_radius, hertz_stiffness
+    from drumsim.effects.friction import mindlin_coefficient, tangential_damping_coefficient
     from drumsim.initial import initial_balls
 
     scene = drumsim.load_scene("hexagonal_barrel")
@@ -105,6 +107,7 @@ def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
     sim.settle(scene.initial.settle_duration)
     sim.advance(0.01)
     assert sim.counters[2] >= 2  # renumbered
+    assert sim._friction_on  # so that the Mindlin constants are filled
     start, nbj, got = sim.nb_start, sim.nb_j, sim.nb_k
     rows = [(i, int(nbj[q]), q) for i in range(len(start) - 1) for q in range(start[i], start[i + 1])]
     assert len(rows) > 100
@@ -114,5 +117,7 @@ def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
         mstar = effective_mass(sim.m[i], sim.m[j])
         n0 = hertz_stiffness(sim.estar[a, b], rstar)
         ieff = sim.inertia[i] * sim.inertia[j] / (sim.inertia[i] + sim.inertia[j])
-        want = [rstar, mstar, n0, damping_coefficient(sim.gamma[a, b], mstar, n0), ieff]
+        kt0 = mindlin_coefficient(sim.gstar[a, b], rstar)
+        want = [rstar, mstar, n0, damping_coefficient(sim.gamma[a, b], mstar, n0), kt0,
+                tangential_damping_coefficient(sim.gamma[a, b], mstar, kt0), ieff]
         np.testing.assert_allclose(got[q], want, rtol=1e-14, err_msg=f"pair {i}-{j}")

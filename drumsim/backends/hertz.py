@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 from typing import Any, ClassVar
 
 import numpy as np
@@ -50,14 +51,21 @@ from ..scene import Scene
 from .base import (Backend, BackendOption, Frame, PartFrame, drag_relaxation_time, expected_impact_speed, in_range,
                    whole_number)
 
-#: threads='auto': one thread for every AUTO_BALLS_PER_THREAD balls, at most AUTO_THREADS_MAX
-#: (and never more than numba may start): below that the threads' start-up per step outweighs them
-AUTO_BALLS_PER_THREAD = 4000
+#: threads='auto' (the default): one thread for every AUTO_BALLS_PER_THREAD balls, at most
+#: AUTO_THREADS_MAX, never more than numba may start nor than the cores that the 1-minute load average
+#: leaves idle, plus this one. Measured on 2 idle cores (comparisons/bench_scaling.txt): 2 threads
+#: give 1.35x one at N = 2000, 1.8x at 8000; on a busy core the per-step barriers wait for the
+#: descheduled thread (0.3-0.8x measured), so a loaded machine gets one
+AUTO_BALLS_PER_THREAD = 1000
 AUTO_THREADS_MAX = 2
-#: sort_every='auto': renumber at every AUTO_SORT_EVERY-th rebuild from AUTO_SORT_BALLS balls on;
-#: below, the balls' arrays stay in cache (the memory order cost 1.2x at N = 8000, 2.3x at 20 000)
+#: sort_every='auto': renumber at every AUTO_SORT_EVERY-th rebuild from AUTO_SORT_BALLS balls on.
+#: The memory order cost 1.2x at N = 8000, 2.3x at 20 000 and ~1.06x at 2000; at 500 sorting is ~3 %
+#: slower (the arrays stay in cache). Threads need it too: a chunk is a range of ball numbers, and two
+#: threads at N = 2000 gave 1.07x one thread unsorted (most pairs joined two chunks), 1.6x sorted.
+#: Not tied to the thread count, so that any count gives the same results, bit for bit
 AUTO_SORT_EVERY = 20
-AUTO_SORT_BALLS = 4000
+AUTO_SORT_BALLS = 1000
+assert AUTO_SORT_BALLS <= 2 * AUTO_BALLS_PER_THREAD  # every run that 'auto' threads is sorted
 
 #: The stable limit, as fractions of the contact time and the Rayleigh time (and of the drag's
 #: relaxation time: explicit drag on the predicted velocity is stable below 2 tau_d).
@@ -166,6 +174,20 @@ def _numba_threads(count: int):
         numba.set_num_threads(before)
 
 
+def _idle_cores() -> int:
+    """Cores this process may use that the 1-minute load average leaves idle (all of them where
+    the system keeps no load average)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return cores
+    return max(0, cores - round(load))
+
+
 class HertzBackend(Backend):
     """Explicit Hertz-Mindlin DEM (the reference backend)."""
 
@@ -204,11 +226,11 @@ class HertzBackend(Backend):
             2000, "steps per call into the compiled kernel (speed only: results do not depend on it)",
             whole_number(1, 10**9), "whole number >= 1"),
         "threads": BackendOption(
-            1, "threads for the force loop and the integration (results are bit-identical for any count; on a "
-            "loaded machine the per-step barriers cost more than the second core gives); "
+            "auto", "threads for the force loop and the integration (results are bit-identical for any count; on a "
+            "busy core the per-step barriers cost more than the second core gives); "
             f"'auto': up to {AUTO_THREADS_MAX} of the processors numba may use, one per {AUTO_BALLS_PER_THREAD} balls "
-            "(small scenes run faster on one); a scene with rigid parts, drag, electrostatic or magnetic forces "
-            "runs on one",
+            "(small scenes run faster on one), one where the load average leaves no core idle; a scene with rigid "
+            "parts, drag, electrostatic or magnetic forces runs on one",
             lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1024),
             "'auto' or a whole number in [1, 1024]"),
         "sort_every": BackendOption(
@@ -704,7 +726,8 @@ class HertzBackend(Backend):
             return int(value)
         import numba
 
-        return int(max(1, min(AUTO_THREADS_MAX, numba.config.NUMBA_NUM_THREADS, n // AUTO_BALLS_PER_THREAD)))
+        want = min(AUTO_THREADS_MAX, numba.config.NUMBA_NUM_THREADS, n // AUTO_BALLS_PER_THREAD)
+        return int(max(1, min(want, _idle_cores() + 1)))
 
     @staticmethod
     def _sort_count(value, n: int) -> int:
@@ -766,7 +789,7 @@ class HertzBackend(Backend):
             k.body_positions(s.xt, pose, self.xb)
             while True:
                 status = k.rebuild(self._balls(), s, self._neighbours(), self._pairs(), self._walls(), self.counters,
-                                   self._normal())
+                                   self._normal(), self._friction())
                 if status == k.DONE:
                     break
                 self._grow(status)

@@ -88,6 +88,7 @@ from .compiled import (
     hertz_normal_force,
     hertz_stiffness,
     lab_from_body,
+    mindlin_coefficient,
     mindlin_stiffness,
     record_impact,
     rigid_point_velocity,
@@ -96,6 +97,7 @@ from .compiled import (
     lubricated_restitution,
     surface_contact,
     tangential_damping,
+    tangential_damping_coefficient,
     tangential_force,
 )
 from .field_kernels import charge_contacts, drag_forces, electric_forces, magnetic_forces
@@ -136,8 +138,8 @@ Lubrication = namedtuple("Lubrication", "mu e_dry e_table gamma_table col")
 
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
 #: columns of ``Pairs.k``: what a pair's contact law needs that does not change while it is listed
-K_RSTAR, K_MSTAR, K_N0, K_DAMPING, K_IEFF = range(5)
-PAIR_CONSTANTS = 5
+K_RSTAR, K_MSTAR, K_N0, K_DAMPING, K_KT, K_CT, K_IEFF = range(7)
+PAIR_CONSTANTS = 7
 
 #: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
 #: rolling), whole steps, the number of steps timed, and of all steps
@@ -182,7 +184,7 @@ def _lap(clock, timed, slot, t0):
 
 
 @_jit
-def rebuild(b, s, nbr, pairs, walls, counters, normal):
+def rebuild(b, s, nbr, pairs, walls, counters, normal, fric):
     """Neighbour list and wall candidates for the trial positions ``s.xt`` (N, 2) and the
     body-frame positions ``nbr.xb``, history carried over; first, at every ``nbr.sort_every``-th
     rebuild, the balls renumbered in cell order (:func:`renumber`). Returns DONE,
@@ -213,7 +215,7 @@ def rebuild(b, s, nbr, pairs, walls, counters, normal):
         counters[1] = -count
         return REBUILD_OVERFLOW
     carry_history(spare, pairs)
-    pair_constants(b, normal, pairs)
+    pair_constants(b, normal, fric, pairs)
     if not build_walls(nbr.xb, r, nbr.skin, walls):
         return WALLS_OVERFLOW
     nbr.x_ref[:, :] = x
@@ -227,20 +229,26 @@ def rebuild(b, s, nbr, pairs, walls, counters, normal):
 
 
 @_jit_inline
-def contact_constants(normal, a, b, rstar, mstar):
-    """(N0 [N/m^1.5], damping [kg^0.5 N^0.5 m^-0.75]) of a contact between materials a and b of
-    effective radius ``rstar`` [m] and mass ``mstar`` [kg]: the parts of its Hertz law that do not
-    change during the contact (a listed pair keeps them in ``Pairs.k``)."""
+def contact_constants(normal, fric, a, b, rstar, mstar):
+    """(N0 [N/m^1.5], damping [kg^0.5 N^0.5 m^-0.75], K_t [N/m^1.5], C_t [kg s^-1 m^-0.25]) of a
+    contact between materials a and b of effective radius ``rstar`` [m] and mass ``mstar`` [kg]:
+    the parts of its Hertz and (with ``fric``; else 0) Mindlin laws that do not change during the
+    contact (a listed pair keeps them in ``Pairs.k``)."""
+    gamma = normal.gamma[a, b]
     n0 = hertz_stiffness(normal.estar[a, b], rstar)
-    return n0, damping_coefficient(normal.gamma[a, b], mstar, n0)
+    kt0 = ct0 = 0.0
+    if fric is not None:
+        kt0 = mindlin_coefficient(fric.gstar[a, b], rstar)
+        ct0 = tangential_damping_coefficient(gamma, mstar, kt0)
+    return n0, damping_coefficient(gamma, mstar, n0), kt0, ct0
 
 
 @_jit
-def pair_constants(b, normal, pairs):
+def pair_constants(b, normal, fric, pairs):
     """Each listed pair's constants into ``pairs.k`` (K_* columns): effective radius and mass,
     :func:`contact_constants`, and the effective moment of inertia of the rolling couple. Computed
     when the list changes (:func:`rebuild`, the start of a kernel call), so that a step only reads
-    them: they are two of a contact's seven square roots and four of its divisions."""
+    them: they are four of a contact's seven square roots and four of its divisions."""
     if normal is None:
         return
     r, m, inertia, mat = b.r, b.m, b.inertia, b.mat
@@ -251,7 +259,8 @@ def pair_constants(b, normal, pairs):
             rstar = effective_radius(r[i], 1.0 / r[j])
             mstar = m[i] * m[j] / (m[i] + m[j])
             k[q, K_RSTAR], k[q, K_MSTAR] = rstar, mstar
-            k[q, K_N0], k[q, K_DAMPING] = contact_constants(normal, mat[i], mat[j], rstar, mstar)
+            k[q, K_N0], k[q, K_DAMPING], k[q, K_KT], k[q, K_CT] = contact_constants(normal, fric, mat[i], mat[j],
+                                                                                   rstar, mstar)
             k[q, K_IEFF] = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
 
 
@@ -259,30 +268,35 @@ def pair_constants(b, normal, pairs):
 def contact_force(h, q, delta, vn, vt, rstar, mstar, a, b, normal, fric, dt, first, lub):
     """Normal and tangential force [N] of one contact between materials a and b, its history row
     ``h[q]`` updated (:func:`constant_contact_force` with the contact's :func:`contact_constants`)."""
-    n0, damping = contact_constants(normal, a, b, rstar, mstar)
-    return constant_contact_force(h, q, delta, vn, vt, rstar, mstar, n0, damping, a, b, normal, fric, dt, first, lub)
+    n0, damping, kt0, ct0 = contact_constants(normal, fric, a, b, rstar, mstar)
+    return constant_contact_force(h, q, delta, vn, vt, rstar, mstar, n0, damping, kt0, ct0, a, b, normal, fric, dt,
+                                  first, lub)
 
 
 @_jit_inline
-def constant_contact_force(h, q, delta, vn, vt, rstar, mstar, n0, damping, a, b, normal, fric, dt, first, lub):
+def constant_contact_force(h, q, delta, vn, vt, rstar, mstar, n0, damping, kt0, ct0, a, b, normal, fric, dt, first,
+                           lub):
     """Normal and tangential force [N] of one contact between materials a and b whose constants
     (:func:`contact_constants`) are given, its history row ``h[q]`` updated: the one place where
     the effect functions are put together, for ball-ball, ball-wall and part contacts alike.
     ``fric`` None: frictionless; ``lub`` None: the pair's own damping (both compiled out). With
     ``lub`` the damping is the contact's own, set at its ``first`` step from the restitution its
     Stokes number gives (:func:`wet_gamma`)."""
-    gamma = normal.gamma[a, b]
     if lub is not None:
         if first:
             h[q, lub.col] = wet_gamma(lub, a, b, mstar, rstar, -vn)
         gamma = h[q, lub.col]
         damping = damping_coefficient(gamma, mstar, n0)
+        ct0 = tangential_damping_coefficient(gamma, mstar, kt0)
+    if fric is None:
+        return hertz_normal_force(delta, vn, n0, damping), 0.0
+    # the roots of delta before the normal force, whose own (the same expressions) the compiler then
+    # drops: three square roots a contact, not five
+    root = math.sqrt(delta)
+    quarter = math.sqrt(root)
     fn = hertz_normal_force(delta, vn, n0, damping)
-    ft = 0.0
-    if fric is not None:
-        kt = mindlin_stiffness(fric.gstar[a, b], rstar, delta)
-        ft, h[q, 0] = tangential_force(h[q, 0] + vt * dt, vt, kt, tangential_damping(gamma, mstar, kt),
-                                       fric.mu[a, b], fn)
+    ft, h[q, 0] = tangential_force(h[q, 0] + vt * dt, vt, mindlin_stiffness(kt0, root),
+                                   tangential_damping(ct0, quarter), fric.mu[a, b], fn)
     return fn, ft
 
 
@@ -299,7 +313,7 @@ def contact_energy(delta, xi, rstar, a, b, normal, fric):
     """Energy [J] stored in one contact's Hertz spring and (with friction) its Mindlin spring."""
     e = hertz_elastic_energy(delta, hertz_stiffness(normal.estar[a, b], rstar))
     if fric is not None:
-        e += 0.5 * mindlin_stiffness(fric.gstar[a, b], rstar, delta) * xi * xi
+        e += 0.5 * mindlin_stiffness(mindlin_coefficient(fric.gstar[a, b], rstar), math.sqrt(delta)) * xi * xi
     return e
 
 
@@ -434,7 +448,8 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
             a, cm = mat[i], mat[j]
             rstar = pk[q, K_RSTAR]
             fn, ft = constant_contact_force(hist, q, delta, vn, vt, rstar, pk[q, K_MSTAR], pk[q, K_N0],
-                                            pk[q, K_DAMPING], a, cm, normal, fric, dt, first, lub)
+                                            pk[q, K_DAMPING], pk[q, K_KT], pk[q, K_CT], a, cm, normal, fric, dt,
+                                            first, lub)
             if rec is not None:
                 _record_step(hist, q, t, first, fn, ft, dt)
             fx = fn * nx + ft * tx
@@ -681,7 +696,7 @@ def compute_forces(t, dt, b, s, pose, gx, gy, normal, fric, mur, pairs, walls, n
     EDGES_FULL."""
     if not partition(pairs, walls, ch, eg):
         return EDGES_FULL
-    pair_constants(b, normal, pairs)
+    pair_constants(b, normal, fric, pairs)
     kw = walls.s.shape[1]
     ref = (nbr.x_ref, nbr.xb, nbr.xb_ref)  # flat: a parallel loop takes tuples of arrays, not tuples of tuples
     open_logs(log, rec, pairs, kw, ch)
@@ -758,7 +773,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
     nch = ch.flag.shape[0]
     if not partition(pairs, walls, ch, eg):
         return 0, EDGES_FULL
-    pair_constants(b, normal, pairs)  # the list may have changed outside (renumbered, loaded)
+    pair_constants(b, normal, fric, pairs)  # the list may have changed outside (renumbered, loaded)
     if threaded is None:
         trial_pass(dt, b, s, pose_at(path, 0), ref, limit2, ch)
     else:
@@ -771,7 +786,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
             # 1. neighbour upkeep (the trial state is ready)
             rebuilt = ch.flag.any()
             if rebuilt:
-                status = rebuild(b, s, nbr, pairs, walls, log.counters, normal)
+                status = rebuild(b, s, nbr, pairs, walls, log.counters, normal, fric)
                 if status != DONE:
                     return k, status
                 if not partition(pairs, walls, ch, eg):

@@ -6,6 +6,11 @@ Mindlin & Deresiewicz (1953) no-slip stiffness, as in LIGGGHTS / LAMMPS ``pair g
     k_t = 8 G* sqrt(R* delta),   1/G* = (2 - nu_1)/G_1 + (2 - nu_2)/G_2
     c_t = gamma sqrt(2/3) sqrt(m* k_t)
 
+written, as the normal force is, as a contact's constants times powers of its overlap:
+k_t = K_t delta^(1/2), K_t = 8 G* sqrt(R*), and c_t = C_t delta^(1/4), C_t = gamma sqrt(2/3)
+sqrt(m* K_t) (the same values to round-off), so that a listed pair keeps K_t and C_t and a step
+reuses the normal force's roots of delta: three square roots a contact instead of five.
+
 In the plane the tangent is one direction, t = (-n_y, n_x), so the history ``xi`` [m] of a contact
 is one number: the elastic tangential displacement, started at 0 when the contact forms and
 advanced by v_t dt each step.
@@ -47,9 +52,15 @@ def effective_shear_modulus(g1: float, nu1: float, g2: float, nu2: float) -> flo
     return 1.0 / compliance if compliance > 0.0 else math.inf
 
 
-def mindlin_stiffness(g_star: float, r_star: float, delta: float) -> float:
-    """k_t = 8 G* sqrt(R* delta) [N/m]."""
-    return 8.0 * g_star * math.sqrt(r_star * delta)
+def mindlin_coefficient(g_star: float, r_star: float) -> float:
+    """K_t = 8 G* sqrt(R*) [N/m^1.5], the constant of :func:`mindlin_stiffness`."""
+    return 8.0 * g_star * math.sqrt(r_star)
+
+
+def mindlin_stiffness(coefficient: float, sqrt_delta: float) -> float:
+    """k_t = K_t sqrt(delta) [N/m] = 8 G* sqrt(R* delta), K_t from :func:`mindlin_coefficient`,
+    ``sqrt_delta`` = sqrt(delta) [m^0.5] (which the contact's normal force has too)."""
+    return coefficient * sqrt_delta
 
 
 def tangential_force(xi: float, v_t: float, k_t: float, c_t: float, mu: float, f_n: float):
@@ -72,6 +83,14 @@ def tangential_force(xi: float, v_t: float, k_t: float, c_t: float, mu: float, f
     return f, xi
 
 
-def tangential_damping(gamma: float, m_star: float, k_t: float) -> float:
-    """c_t = gamma sqrt(2/3) sqrt(m* k_t) [kg/s]: LIGGGHTS' 2 sqrt(5/6) beta sqrt(S_t m*) in our gamma."""
-    return gamma * math.sqrt(2.0 / 3.0) * math.sqrt(m_star * k_t)
+def tangential_damping_coefficient(gamma: float, m_star: float, coefficient: float) -> float:
+    """C_t = gamma sqrt(2/3) sqrt(m* K_t) [kg s^-1 m^-0.25], the constant of :func:`tangential_damping`
+    (K_t from :func:`mindlin_coefficient`)."""
+    return gamma * math.sqrt(2.0 / 3.0) * math.sqrt(m_star * coefficient)
+
+
+def tangential_damping(coefficient: float, quarter_delta: float) -> float:
+    """c_t = C_t delta^(1/4) [kg/s] = gamma sqrt(2/3) sqrt(m* k_t): LIGGGHTS' 2 sqrt(5/6) beta
+    sqrt(S_t m*) in our gamma; C_t from :func:`tangential_damping_coefficient`, ``quarter_delta``
+    = delta^(1/4) [m^0.25]."""
+    return coefficient * quarter_delta
