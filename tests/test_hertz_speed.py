@@ -121,3 +121,31 @@ def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
         want = [rstar, mstar, n0, damping_coefficient(sim.gamma[a, b], mstar, n0), kt0,
                 tangential_damping_coefficient(sim.gamma[a, b], mstar, kt0), ieff]
         np.testing.assert_allclose(got[q], want, rtol=1e-14, err_msg=f"pair {i}-{j}")
+
+
+def test_auto_threads_take_a_second_core_only_for_a_large_bed_on_an_idle_machine(monkeypatch):
+    """'auto' (the default): 2 threads from 2000 balls where the load average leaves a core idle,
+    else 1 (a busy core makes the per-step barriers wait); an explicit count is kept as given."""
+    import numba
+
+    from drumsim.backends import hertz
+
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
+    monkeypatch.setattr(hertz.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    for load, n, want in ((0.1, 4000, 2), (0.9, 2000, 2), (1.9, 4000, 1), (3.0, 100_000, 1), (0.0, 1999, 1)):
+        monkeypatch.setattr(hertz.os, "getloadavg", lambda: (load, load, load))
+        assert hertz.HertzBackend._thread_count("auto", n) == want, (load, n)
+    assert hertz.HertzBackend._thread_count(3, 10) == 3
+    # every run that 'auto' puts on threads is renumbered in cell order (chunks are ranges of numbers)
+    assert hertz.HertzBackend._sort_count("auto", 2 * hertz.AUTO_BALLS_PER_THREAD) > 0
+
+
+def test_a_sweeps_jobs_run_on_one_thread_unless_asked_otherwise():
+    from drumsim.sweeps import Job, _one_thread
+
+    def job(backend, options):
+        return Job("k", {}, 0, {}, backend, 0.1, None, options, dict, False)
+
+    assert _one_thread(job("hertz", {}))["threads"] == 1
+    assert _one_thread(job("hertz", {"threads": 2}))["threads"] == 2
+    assert "threads" not in _one_thread(job("pymunk", {}))  # pymunk has no such option
