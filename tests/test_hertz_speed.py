@@ -118,9 +118,24 @@ def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():
         n0 = hertz_stiffness(sim.estar[a, b], rstar)
         ieff = sim.inertia[i] * sim.inertia[j] / (sim.inertia[i] + sim.inertia[j])
         kt0 = mindlin_coefficient(sim.gstar[a, b], rstar)
-        want = [rstar, mstar, n0, damping_coefficient(sim.gamma[a, b], mstar, n0), kt0,
-                tangential_damping_coefficient(sim.gamma[a, b], mstar, kt0), ieff]
+        want = [n0, damping_coefficient(sim.gamma[a, b], mstar, n0), kt0,
+                tangential_damping_coefficient(sim.gamma[a, b], mstar, kt0), rstar, mstar, ieff]
         np.testing.assert_allclose(got[q], want, rtol=1e-14, err_msg=f"pair {i}-{j}")
+    # without rolling resistance (or a lubricated restitution) only the four columns contacts read
+    no_roll = dataclasses.replace(scene, effects=tuple(e for e in scene.effects if e != "rolling"))
+    lean = HertzBackend(no_roll, initial_balls(no_roll, seed=0))
+    lean.advance(0.002)
+    assert lean.nb_k.shape[1] == 4 < sim.nb_k.shape[1]
+    q = lean.nb_start[-1] - 1
+    i = int(np.searchsorted(lean.nb_start, q, side="right") - 1)
+    j = int(lean.nb_j[q])
+    a, b = lean.mat[i], lean.mat[j]
+    rstar = effective_radius(lean.r[i], 1.0 / lean.r[j])
+    mstar = effective_mass(lean.m[i], lean.m[j])
+    n0, kt0 = hertz_stiffness(lean.estar[a, b], rstar), mindlin_coefficient(lean.gstar[a, b], rstar)
+    np.testing.assert_allclose(lean.nb_k[q], [n0, damping_coefficient(lean.gamma[a, b], mstar, n0), kt0,
+                                              tangential_damping_coefficient(lean.gamma[a, b], mstar, kt0)],
+                               rtol=1e-14)
 
 
 def test_auto_threads_take_a_second_core_only_for_a_large_bed_on_an_idle_machine(monkeypatch):

@@ -329,7 +329,7 @@ class HertzBackend(Backend):
         self.nb_j = np.zeros(cap, np.int64)
         self.nb_h = np.zeros((cap, self._h))
         self.nb_on = np.zeros(cap, np.uint8)
-        self.nb_k = np.zeros((cap, kern.PAIR_CONSTANTS))  # the pairs' constants: the kernels fill it
+        self.nb_k = np.zeros((cap, self._pair_columns()))  # the pairs' constants: the kernels fill it
         kw = max(1, min(geom.n_surfaces, 4))
         self.wc_n = np.zeros(n, np.int64)
         self.wc_s = np.zeros((n, kw), np.int64)
@@ -672,8 +672,13 @@ class HertzBackend(Backend):
 
     def _pairs(self):
         if len(self.nb_k) != len(self.nb_j):  # grown or restored: each kernel call fills it from the list
-            self.nb_k = np.zeros((len(self.nb_j), self._k.PAIR_CONSTANTS))
+            self.nb_k = np.zeros((len(self.nb_j), self._pair_columns()))
         return self._k.Pairs(self.nb_start, self.nb_j, self.nb_h, self.nb_on, self.nb_k)
+
+    def _pair_columns(self) -> int:
+        """Columns of the pairs' constants this run's contacts read (hertz_kernels.CONTACT_CONSTANTS)."""
+        k = self._k
+        return k.PAIR_CONSTANTS if self._rolling_on or self._lub is not None else k.CONTACT_CONSTANTS
 
     def _walls(self):
         return self._k.Walls(self.seg, self.conc, self.conv, self.surf_mat, self.surf_class,

@@ -138,8 +138,12 @@ Lubrication = namedtuple("Lubrication", "mu e_dry e_table gamma_table col")
 
 HISTORY_RECORDING = 5  # history values per contact with contact-force recording (else 1)
 #: columns of ``Pairs.k``: what a pair's contact law needs that does not change while it is listed
-K_RSTAR, K_MSTAR, K_N0, K_DAMPING, K_KT, K_CT, K_IEFF = range(7)
+K_N0, K_DAMPING, K_KT, K_CT, K_RSTAR, K_MSTAR, K_IEFF = range(7)
 PAIR_CONSTANTS = 7
+#: the columns every contact reads; R*, m* and the rolling inertia only rolling resistance or a
+#: lubricated restitution read, and a run without them keeps these four (4 doubles a pair streamed
+#: through every step instead of 7)
+CONTACT_CONSTANTS = 4
 
 #: the clock's slots: CPU ns of gravity, drag, electrostatic, magnetic, contact (with friction and
 #: rolling), whole steps, the number of steps timed, and of all steps
@@ -245,23 +249,26 @@ def contact_constants(normal, fric, a, b, rstar, mstar):
 
 @_jit
 def pair_constants(b, normal, fric, pairs):
-    """Each listed pair's constants into ``pairs.k`` (K_* columns): effective radius and mass,
-    :func:`contact_constants`, and the effective moment of inertia of the rolling couple. Computed
-    when the list changes (:func:`rebuild`, the start of a kernel call), so that a step only reads
-    them: they are four of a contact's seven square roots and four of its divisions."""
+    """Each listed pair's constants into ``pairs.k`` (K_* columns): :func:`contact_constants` and,
+    if ``pairs.k`` has the columns (:data:`CONTACT_CONSTANTS`), the effective radius and mass and
+    the effective moment of inertia of the rolling couple. Computed when the list changes
+    (:func:`rebuild`, the start of a kernel call), so that a step only reads them: they are four of
+    a contact's seven square roots and four of its divisions."""
     if normal is None:
         return
     r, m, inertia, mat = b.r, b.m, b.inertia, b.mat
     start, nbj, k = pairs.start, pairs.j, pairs.k
+    extra = k.shape[1] > CONTACT_CONSTANTS
     for i in range(start.shape[0] - 1):
         for q in range(start[i], start[i + 1]):
             j = nbj[q]
             rstar = effective_radius(r[i], 1.0 / r[j])
             mstar = m[i] * m[j] / (m[i] + m[j])
-            k[q, K_RSTAR], k[q, K_MSTAR] = rstar, mstar
             k[q, K_N0], k[q, K_DAMPING], k[q, K_KT], k[q, K_CT] = contact_constants(normal, fric, mat[i], mat[j],
                                                                                    rstar, mstar)
-            k[q, K_IEFF] = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+            if extra:
+                k[q, K_RSTAR], k[q, K_MSTAR] = rstar, mstar
+                k[q, K_IEFF] = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
 
 
 @_jit_inline
@@ -446,8 +453,12 @@ def ball_contacts(c, edges, t, dt, b, s, normal, fric, mur, pairs, imp, rec, ch,
             if first:
                 on[q] = 1
             a, cm = mat[i], mat[j]
-            rstar = pk[q, K_RSTAR]
-            fn, ft = constant_contact_force(hist, q, delta, vn, vt, rstar, pk[q, K_MSTAR], pk[q, K_N0],
+            rstar = mstar = 0.0  # read only by rolling resistance and the lubricated restitution
+            if mur is not None:
+                rstar = pk[q, K_RSTAR]
+            if lub is not None:
+                rstar, mstar = pk[q, K_RSTAR], pk[q, K_MSTAR]
+            fn, ft = constant_contact_force(hist, q, delta, vn, vt, rstar, mstar, pk[q, K_N0],
                                             pk[q, K_DAMPING], pk[q, K_KT], pk[q, K_CT], a, cm, normal, fric, dt,
                                             first, lub)
             if rec is not None:
