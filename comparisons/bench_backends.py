@@ -93,8 +93,8 @@ def batch_io_step(space, h: float, n_bodies: int):
     return step
 
 
-def settled(cls, scene, balls, settle: float):
-    sim = cls(scene, balls)
+def settled(cls, scene, balls, settle: float, options=None):
+    sim = cls(scene, balls, options=options)
     sim.settle(settle)
     sim.advance(sim.dt)  # compile / warm up outside the timing
     return sim
@@ -105,7 +105,7 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
     for n in sizes:
         scene = replace(drum_with(n), initial=replace(load_scene("rolling").initial, settle_time=settle))
         balls = initial_balls(scene, 0)
-        hertz = settled(get_backend("hertz"), scene, balls, settle)
+        hertz = settled(get_backend("hertz"), scene, balls, settle, {"threads": 1})  # one core, as pymunk
         wall, steps = timed(hertz, spans["hertz"])
         rows.append(dict(backend="hertz", n=n, dt=hertz.dt, steps=steps, wall=wall))
         del hertz
