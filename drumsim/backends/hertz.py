@@ -53,9 +53,9 @@ from .base import (Backend, BackendOption, Frame, PartFrame, drag_relaxation_tim
 
 #: threads='auto' (the default): one thread for every AUTO_BALLS_PER_THREAD balls, at most
 #: AUTO_THREADS_MAX, never more than numba may start nor than the cores that the 1-minute load average
-#: leaves idle, plus this one. Measured on 2 idle cores (comparisons/bench_scaling.txt): 2 threads
-#: give 1.35x one at N = 2000, 1.8x at 8000; on a busy core the per-step barriers wait for the
-#: descheduled thread (0.3-0.8x measured), so a loaded machine gets one
+#: leaves idle, plus this one. Measured on 2 idle cores (comparisons/bench_scaling.py, medians of
+#: runs): 2 threads give 1.2-1.8x one at N = 2000, 1.65-1.9x at 8000; on a busy core the per-step
+#: barriers wait for the descheduled thread (0.3-0.8x measured), so a loaded machine gets one
 AUTO_BALLS_PER_THREAD = 1000
 AUTO_THREADS_MAX = 2
 #: sort_every='auto': renumber at every AUTO_SORT_EVERY-th rebuild from AUTO_SORT_BALLS balls on.

@@ -250,7 +250,7 @@ def contact_constants(normal, fric, a, b, rstar, mstar):
 @_jit
 def pair_constants(b, normal, fric, pairs):
     """Each listed pair's constants into ``pairs.k`` (K_* columns): :func:`contact_constants` and,
-    if ``pairs.k`` has the columns (:data:`CONTACT_CONSTANTS`), the effective radius and mass and
+    if ``pairs.k`` has more than :data:`CONTACT_CONSTANTS` columns, the effective radius and mass and
     the effective moment of inertia of the rolling couple. Computed when the list changes
     (:func:`rebuild`, the start of a kernel call), so that a step only reads them: they are four of
     a contact's seven square roots and four of its divisions."""
