@@ -75,12 +75,9 @@ def tangential_force(xi: float, v_t: float, k_t: float, c_t: float, mu: float, f
     if abs(spring) > limit:  # gross sliding: the spring holds the Coulomb force, no dashpot
         f = limit if spring > 0.0 else -limit
         return f, -f / k_t
-    f = spring - c_t * v_t
-    if f > limit:  # a sticking spring whose dashpot would pass the limit
-        f = limit
-    elif f < -limit:
-        f = -limit
-    return f, xi
+    # a sticking spring whose dashpot would pass the limit is clipped to it (min/max, not branches:
+    # which side of the limit the dashpot lands on changes from step to step)
+    return min(max(spring - c_t * v_t, -limit), limit), xi
 
 
 def tangential_damping_coefficient(gamma: float, m_star: float, coefficient: float) -> float:
