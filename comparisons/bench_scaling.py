@@ -44,29 +44,6 @@ import numpy as np
 import _checkout  # noqa: F401,I001  (this checkout's drumsim, not an installed one)
 import bench_vs_lammps as deck
 
-HERE = Path(__file__).resolve().parent
-
-
-def scene_for(radius: float, n: int):
-    import drumsim
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "lammps_drum.toml"
-        path.write_text(deck.SCENE.format(g=deck.G, radius=radius, n=n))
-        return drumsim.load_scene(path)
-
-
-def balls_from(bed: dict[str, np.ndarray], order: np.ndarray):
-    from drumsim.initial import InitialBalls, sphere_inertia, sphere_mass
-
-    r = bed["radius"][order]
-    m = sphere_mass(r, bed["density"][order])
-    n = len(r)
-    return InitialBalls(radii=r, species=np.zeros(n, np.int64), material=np.zeros(n, np.int64), masses=m,
-                        inertias=sphere_inertia(m, r), positions=bed["x"][order], velocities=bed["v"][order],
-                        spins=bed["w"][order])
-
-
 def settled_bed(work: Path, n: int, settle: float) -> tuple[Path, float]:
     """The deck's bed of n balls settled by hertz for ``settle`` s at rest (made once; on two threads
     where there are two cores: the bed is the same whatever the count)."""
@@ -81,7 +58,7 @@ def settled_bed(work: Path, n: int, settle: float) -> tuple[Path, float]:
         radius = float(out.strip().splitlines()[-1].split("=")[1])
         bed = deck.read_data(folder / "initial.data")
         print(f"  settling N = {n} in hertz for {settle} s ...", file=sys.stderr, flush=True)
-        sim = HertzBackend(scene_for(radius, n), balls_from(bed, np.arange(n)), dt=deck.deck_dt(),
+        sim = HertzBackend(deck.deck_scene(radius, n), deck.deck_balls(bed, np.arange(n)), dt=deck.deck_dt(),
                            options={"threads": min(2, os.cpu_count() or 1), "sort_every": 20})
         sim.settle(settle)
         f = sim.frame()
@@ -98,8 +75,8 @@ def child(args) -> None:
     got = np.load(args.bed)
     bed = {"x": got["x"], "v": got["v"], "w": got["w"], "radius": got["radius"], "density": got["density"]}
     n = len(bed["radius"])
-    balls = balls_from(bed, np.random.default_rng(args.seed).permutation(n))
-    sim = HertzBackend(scene_for(float(got["R"]), n), balls, dt=deck.deck_dt(), options={"threads": args.threads})
+    balls = deck.deck_balls(bed, np.random.default_rng(args.seed).permutation(n))
+    sim = HertzBackend(deck.deck_scene(float(got["R"]), n), balls, dt=deck.deck_dt(), options={"threads": args.threads})
     sim.advance(sim.dt)  # the kernel compiled (or loaded) and the first list built, outside the timing
     sim.take_impacts()
     steps0, rebuilds0, sorts0 = sim.steps, int(sim.counters[0]), int(sim.counters[2])

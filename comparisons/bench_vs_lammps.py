@@ -197,25 +197,37 @@ count = {n}
 """
 
 
+def deck_scene(radius: float, n: int):
+    """The deck's drum of radius ``radius`` [m] for n balls, as a drumsim scene."""
+    import drumsim
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "lammps_drum.toml"
+        path.write_text(SCENE.format(g=G, radius=radius, n=n))
+        return drumsim.load_scene(path)
+
+
+def deck_balls(bed: dict[str, np.ndarray], order: np.ndarray):
+    """drumsim's initial balls from a bed (:func:`read_data`'s fields), ball k being bed ball order[k]."""
+    from drumsim.initial import InitialBalls, sphere_inertia, sphere_mass
+
+    r = bed["radius"][order]
+    m = sphere_mass(r, bed["density"][order])
+    n = len(r)
+    return InitialBalls(radii=r, species=np.zeros(n, np.int64), material=np.zeros(n, np.int64), masses=m,
+                        inertias=sphere_inertia(m, r), positions=bed["x"][order], velocities=bed["v"][order],
+                        spins=bed["w"][order])
+
+
 def hertz_child(args) -> None:
     """Time hertz on the bed; print one JSON line."""
-    import drumsim
     from drumsim.backends.hertz import HertzBackend
-    from drumsim.initial import InitialBalls, sphere_inertia, sphere_mass
 
     bed = read_data(Path(args.bed))
     n = len(bed["radius"])
     order = np.arange(n) if args.order == "lammps" else np.random.default_rng(args.seed).permutation(n)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "lammps_drum.toml"
-        path.write_text(SCENE.format(g=G, radius=args.radius, n=n))
-        scene = drumsim.load_scene(path)
-    r = bed["radius"][order]
-    m = sphere_mass(r, bed["density"][order])
-    balls = InitialBalls(radii=r, species=np.zeros(n, np.int64), material=np.zeros(n, np.int64), masses=m,
-                         inertias=sphere_inertia(m, r), positions=bed["x"][order], velocities=bed["v"][order],
-                         spins=bed["w"][order])
-    # the thread count always given ('auto' would take 2 at N >= 8000); an older checkout has one
+    scene, balls = deck_scene(args.radius, n), deck_balls(bed, order)
+    # the thread count always given ('auto' would take 2 from 2000 balls); an older checkout has one
     options = {"threads": args.threads} if "threads" in HertzBackend.options else None
     sim = HertzBackend(scene, balls, dt=deck_dt(), options=options)
     sim.advance(sim.dt)  # the kernel compiled (or loaded) and the first list built, outside the timing
