@@ -12,11 +12,12 @@ momentum balance, impact records). The row with rolling resistance is the bundle
 extra cost over the row without is the price of that effect (a torque written to every ball
 every step, and every arbiter's impulse read), which raw pymunk would pay too to have it.
 
-"raw pymunk + batch I/O" steps another copy of that space and does, around each step, only the
-bulk transfers the adapter needs for rolling resistance (``pymunk.batch``: a torque written to
-every body, the bodies' position, velocity and spin read, every arbiter's bodies, first-contact
-flag, normal and impulse read) and nothing with them: the floor that any adapter built on
-``pymunk.batch`` pays for that effect before it computes anything.
+"raw pymunk + bulk I/O" steps another copy of that space and does, around each step, only the
+bulk transfers the adapter needs for rolling resistance, the way the adapter makes them (a torque
+written to every body and the bodies' position, velocity and spin read through
+``drumsim.backends.pymunk_bodies``, in place where verified; every arbiter's bodies, first-contact
+flag, normal and impulse read through ``pymunk.batch``) and nothing with them: the floor of the
+adapter's transfers before it computes anything.
 
 Timing: this process's CPU seconds (``time.process_time``). The machine is shared and its speed
 drifts by tens of per cent within a minute, so the three pymunk runs take turns in ``--chunks``
@@ -71,22 +72,25 @@ def raw_copy(adapter):
     return space, adapter.meta()["pymunk_dt"]
 
 
-def batch_io_step(space, h: float, n_bodies: int):
+def bulk_io_step(space, h: float):
     """A step of ``space`` with the adapter's bulk transfers around it, as a function of no arguments."""
     import pymunk.batch as batch
 
-    B, A = batch.BodyFields, batch.ArbiterFields
-    body_fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
+    from drumsim.backends.pymunk_bodies import body_transfers
+
+    A = batch.ArbiterFields
     arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL | A.TOTAL_IMPULSE
-    torque = np.zeros(n_bodies)  # zeros: the write costs the same whatever the values
-    buf_torque, buf_bodies, buf_arb = batch.Buffer(), batch.Buffer(), batch.Buffer()
-    buf_torque.set_float_buf(torque)
+    bodies = list(space.bodies)
+    transfers = body_transfers(space, bodies)
+    torque = np.zeros(len(bodies))  # zeros: the write costs the same whatever the values
+    write_torque = transfers.writer("torque", torque)
+    read_state = transfers.reader(("position", "velocity", "angular_velocity"))
+    buf_arb = batch.Buffer()
 
     def step():
-        batch.set_space_bodies(space, B.TORQUE, buf_torque)
+        write_torque()
         space.step(h)
-        buf_bodies.clear()
-        batch.get_space_bodies(space, body_fields, buf_bodies)
+        read_state()
         buf_arb.clear()
         batch.get_space_arbiters(space, arb_fields, buf_arb)
 
@@ -113,7 +117,7 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
         rolling = settled(cls, scene, balls, settle)
         bare = settled(cls, replace(scene, effects=tuple(e for e in scene.effects if e != "rolling")), balls, settle)
         space, h = raw_copy(bare)
-        io_step = batch_io_step(raw_copy(bare)[0], h, len(bare.bodies) + 1)
+        io_step = bulk_io_step(raw_copy(bare)[0], h)
         sub = bare.meta()["substeps"]
         acc = {"rolling": [0.0, 0], "bare": [0.0, 0], "raw": [0.0, 0], "io": [0.0, 0]}
         for _ in range(chunks):  # take turns, so that all three see the same machine
@@ -137,7 +141,7 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
         rows.append(dict(backend="pymunk (drumsim, no rolling)", n=n, dt=bare.dt, steps=acc["bare"][1],
                          wall=acc["bare"][0]))
         rows.append(dict(backend="pymunk (raw)", n=n, dt=bare.dt, steps=acc["raw"][1], wall=acc["raw"][0]))
-        rows.append(dict(backend="pymunk (raw + batch I/O)", n=n, dt=bare.dt, steps=acc["io"][1], wall=acc["io"][0]))
+        rows.append(dict(backend="pymunk (raw + bulk I/O)", n=n, dt=bare.dt, steps=acc["io"][1], wall=acc["io"][0]))
         print(f"  N = {n} done", file=sys.stderr)
     for row in rows:
         row["particle_steps_per_s"] = row["n"] * row["steps"] / row["wall"]
@@ -166,9 +170,9 @@ def breakdown(sizes, settle: float, steps: int) -> str:
             return g
 
         b = sim._batch  # the adapter's own calls, wrapped where it makes them
-        sim._batch = types.SimpleNamespace(BodyFields=b.BodyFields, get_space_bodies=clocked("body read", b.get_space_bodies),
-                                           get_space_arbiters=clocked("arbiter read", b.get_space_arbiters),
-                                           set_space_bodies=clocked("torque write", b.set_space_bodies))
+        sim._batch = types.SimpleNamespace(get_space_arbiters=clocked("arbiter read", b.get_space_arbiters))
+        sim._read_state = clocked("body read", sim._read_state)
+        sim._write_torque = clocked("torque write", sim._write_torque)
         sim._kern = clocked("kernel", sim._kern)
         sim.space.step = clocked("step", sim.space.step)
         t0 = time.process_time()
@@ -193,8 +197,8 @@ def table(rows) -> str:
         out.append(f"{r['backend']:<29} {r['n']:>6} {r['dt']:>10.3g} {r['steps']:>7} {r['wall']:>9.2f} "
                    f"{r['particle_steps_per_s']:>17.3g} {r['sim_s_per_wall_s']:>15.3g} {over:>16}")
     out.append("over raw pymunk: the adapter's cost per step; 'no rolling' is the same physics as raw pymunk "
-               "(the adapter's own overhead), the bundled scene adds rolling resistance; 'raw + batch I/O': raw "
-               "pymunk with only the bulk transfers rolling resistance needs (the floor of an adapter on pymunk.batch)")
+               "(the adapter's own overhead), the bundled scene adds rolling resistance; 'raw + bulk I/O': raw "
+               "pymunk with only the bulk transfers rolling resistance needs, made as the adapter makes them (their floor)")
     return "\n".join(out)
 
 
@@ -212,7 +216,7 @@ def plot(rows, path: str) -> None:
         axes[0].loglog(n, [r["particle_steps_per_s"] for r in sel], "o-", color=colour[name], label=name)
         axes[1].loglog(n, [r["sim_s_per_wall_s"] for r in sel], "o-", color=colour[name], label=name)
     raw = {r["n"]: r["particle_steps_per_s"] for r in rows if r["backend"] == "pymunk (raw)"}
-    for name in ("pymunk (drumsim, no rolling)", "pymunk (drumsim)", "pymunk (raw + batch I/O)"):
+    for name in ("pymunk (drumsim, no rolling)", "pymunk (drumsim)", "pymunk (raw + bulk I/O)"):
         sel = [r for r in rows if r["backend"] == name and r["n"] in raw]
         axes[2].semilogx([r["n"] for r in sel], [100 * (raw[r["n"]] / r["particle_steps_per_s"] - 1) for r in sel],
                          "o-", color=colour.get(name), label=name)

@@ -293,3 +293,71 @@ def test_the_kernels_work_arrays_grown_mid_run_change_nothing():
     assert np.array_equal(fa.positions, fb.positions) and np.array_equal(fa.spins, fb.spins)
     ia, ib = a.take_impacts(), b.take_impacts()
     assert len(ia) > 0 and np.array_equal(ia.position, ib.position) and np.array_equal(ia.normal_speed, ib.normal_speed)
+
+
+@pytest.mark.parametrize("name", ["rolling", "wet_barrel", "free_parts"])
+def test_in_place_body_transfers_give_the_run_pymunk_batch_gives(name):
+    """The adapter's reads and writes in place in Chipmunk's body structs (pymunk_bodies.DirectBodies)
+    against the same through pymunk.batch: the rolling torques (rolling), the drag forces and torques
+    (wet_barrel), the parts' angles (free_parts); the same run to the last bit."""
+    scene = load_scene(name)
+    direct, batch = build(scene), build(scene, options={"body_transfers": "batch"})
+    assert direct.transfers.direct and not batch.transfers.direct
+    for sim in (direct, batch):
+        sim.settle(0.02)
+        sim.advance(0.03)
+    fa, fb = direct.frame(), batch.frame()
+    for key in ("positions", "velocities", "angles", "spins"):
+        assert np.array_equal(getattr(fa, key), getattr(fb, key)), key
+    assert fa.chamber_work == fb.chamber_work and np.array_equal(direct._torque, batch._torque)
+    assert np.any(direct._torque != 0.0)  # rolling resistance did write torques
+    if fa.parts is not None:
+        assert np.array_equal(fa.parts.angles, fb.parts.angles)
+    ia, ib = direct.take_impacts(), batch.take_impacts()
+    assert len(ia) > 0 and np.array_equal(ia.position, ib.position)
+    assert direct.meta()["body_transfers"].startswith("in place") and batch.meta()["body_transfers"] == "pymunk.batch"
+
+
+def test_body_transfers_read_and_write_what_pymunks_getters_and_setters_do():
+    import pymunk
+
+    from drumsim.backends.pymunk_bodies import BatchBodies, DirectBodies, direct_access_verified
+
+    space = pymunk.Space()
+    bodies = [pymunk.Body(1.0 + k, 0.5 + k) for k in range(4)] + [pymunk.Body(body_type=pymunk.Body.KINEMATIC)]
+    for k, b in enumerate(bodies):
+        b.position, b.velocity, b.angle, b.angular_velocity = (k, -2.0 * k), (0.5 * k, 3.0), 0.1 * k, -k
+        space.add(b, pymunk.Circle(b, 0.1))
+    assert direct_access_verified(space, bodies)
+    names = ("angle", "position", "velocity", "angular_velocity")
+    assert np.array_equal(DirectBodies(space, bodies).reader(names)(), BatchBodies(space, bodies).reader(names)())
+    torque, force = np.arange(5.0) - 2.0, np.arange(10.0).reshape(5, 2)
+    direct = DirectBodies(space, bodies)
+    direct.writer("torque", torque)()
+    direct.writer("force", force)()
+    assert [b.torque for b in bodies] == torque.tolist()
+    assert [tuple(b.force) for b in bodies] == [tuple(f) for f in force.tolist()]
+
+
+def test_in_place_transfers_are_not_used_where_they_are_not_verified(monkeypatch):
+    """Another cpBody layout (a wrong offset) or a space that puts bodies to sleep (where waking
+    them matters): the probe says no and the adapter falls back to pymunk.batch."""
+    import pymunk
+
+    from drumsim.backends import pymunk_bodies
+
+    space = pymunk.Space()
+    body = pymunk.Body(1.0, 1.0)
+    space.add(body)
+    assert pymunk_bodies.direct_access_verified(space, [body])
+    space.sleep_time_threshold = 0.5
+    assert not pymunk_bodies.direct_access_verified(space, [body])
+    space.sleep_time_threshold = math.inf
+    monkeypatch.setitem(pymunk_bodies.WORD, "torque", 17)
+    assert not pymunk_bodies.direct_access_verified(space, [body])
+    assert not build(load_scene("rolling")).transfers.direct
+
+
+def test_body_transfers_option_is_validated():
+    with pytest.raises(BackendError, match="body_transfers.*'auto' or 'batch'"):
+        build(load_scene("rolling"), options={"body_transfers": "fast"})

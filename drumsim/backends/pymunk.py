@@ -15,8 +15,10 @@ stiffness). What the adapter does, per step of ``dt``:
    balls to (x + h v: pymunk moves positions first, then applies forces to velocities, so this is
    symplectic Euler) and the velocities before it, set as the bodies' forces and torques;
 3. ``space.step(dt)`` (``substeps`` times, dt / substeps each);
-4. the bodies' state and the arbiters read in bulk (``pymunk.batch``), only the fields needed,
-   and reduced by one compiled kernel (:mod:`drumsim.backends.pymunk_kernels`): the chamber's
+4. the bodies' state and the arbiters read in bulk, only the fields needed (the arbiters through
+   ``pymunk.batch``; the bodies, and the torques of step 2, in place in Chipmunk's structs where
+   that is verified: :mod:`drumsim.backends.pymunk_bodies`, option ``body_transfers``), and
+   reduced by one compiled kernel (:mod:`drumsim.backends.pymunk_kernels`): the chamber's
    work and angular impulse from the balls' momentum balance, new contacts as
    :class:`~drumsim.result.Impacts` rows, the next rolling torques.
 
@@ -56,6 +58,7 @@ from ..result import Impacts
 from ..scene import Scene
 from .base import (Backend, BackendOption, Frame, PartFrame, drag_relaxation_time, expected_impact_speed, in_range,
                    whole_number)
+from .pymunk_bodies import body_transfers
 
 #: A user dt is refused above this travel per step, in smallest radii: past one radius a ball's
 #: centre can cross a zero-thickness lifter or another ball within one step; half of that leaves
@@ -182,6 +185,11 @@ class PymunkBackend(Backend):
         "solver": BackendOption(
             "auto", "'auto' (pymunk's SIMD contact solver where the CPU has one) or 'baseline'",
             lambda v: v in ("auto", "baseline"), "'auto' or 'baseline'"),
+        "body_transfers": BackendOption(
+            "auto", "'auto' (each step's body reads and torque writes in place in Chipmunk's body structs, "
+                    "where they are verified against pymunk's getters; else pymunk.batch) or 'batch' (always "
+                    "pymunk.batch); the same numbers either way (drumsim.backends.pymunk_bodies)",
+            lambda v: v in ("auto", "batch"), "'auto' or 'batch'"),
     }
 
     def __init__(self, scene: Scene, balls: InitialBalls, *, dt: float | None = None,
@@ -335,7 +343,7 @@ class PymunkBackend(Backend):
         self.n_shapes_chamber = len(shapes)
         self._add_parts(pymunk, ctype)
 
-        # -- batch buffers and id -> index (0..N-1 balls, N the chamber)
+        # -- bulk transfers and id -> index (0..N-1 balls, N the chamber)
         ids = np.array([b.id for b in self.bodies] + [self.chamber.id] + [b.id for b in self._part_bodies_in_order],
                        dtype=np.uint64)
         B, A = batch.BodyFields, batch.ArbiterFields
@@ -343,27 +351,32 @@ class PymunkBackend(Backend):
         batch.get_space_bodies(space, B.BODY_ID, check)
         if not np.array_equal(np.frombuffer(check.int_buf(), dtype=np.uint64), ids):
             raise RuntimeError("pymunk body iteration order is not insertion order; the adapter relies on it")
-        self._all_fields = B.ANGLE | B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
-        self._layout_all = batch.get_body_layout(self._all_fields)
-        self._buf_bodies = batch.Buffer()
+        self.transfers = body_transfers(space, self.bodies + [self.chamber] + self._part_bodies_in_order,
+                                        allow_direct=opt["body_transfers"] == "auto" and self._contact_on)
+        frame_fields = ("angle", "position", "velocity", "angular_velocity")
+        self._read_all = self.transfers.reader(frame_fields)
+        self._frame_cols = tuple(self.transfers.columns(frame_fields)[1][k] for k in frame_fields)
+        self._read_spins = self.transfers.reader(("velocity", "angular_velocity"))
         self._kern = None
         if self._contact_on:
             from . import pymunk_kernels
             from .compiled import segment_bounds
 
             self._kern = pymunk_kernels.after_step
-            size = 1 << max(4, int(4 * len(ids) - 1).bit_length())
+            # at most half full: every arbiter looks two bodies up, and pymunk's step has evicted the
+            # table from cache by then (at N = 8000 the kernel took 8.4 % of a step at a quarter full,
+            # 6.0 % at half: bench_backends.py --breakdown)
+            size = 1 << max(4, int(2 * len(ids) - 1).bit_length())
             self._id_table = np.zeros((size, 2), np.uint64)
             pymunk_kernels.build_table(ids, self._id_table)
             # per step: the bodies' state for the momentum balance; of the arbiters, the bodies,
             # the first-contact flag and the normal (which surface), and the impulse only for rolling
-            self._state_fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
-            if self.scene_parts is not None:
-                self._state_fields |= B.ANGLE
-            lay = batch.get_body_layout(self._state_fields)
-            self._angle_col = lay[B.ANGLE][0] if self.scene_parts is not None else 0
-            self._scols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
-            self._sstride = lay.float_stride
+            state_fields = ("position", "velocity", "angular_velocity") + (
+                ("angle",) if self.scene_parts is not None else ())
+            self._read_state = self.transfers.reader(state_fields)
+            cols = self.transfers.columns(state_fields)[1]
+            self._angle_col = cols["angle"] if self.scene_parts is not None else 0
+            self._scols = (cols["position"], cols["velocity"], cols["angular_velocity"])
             self._arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
             if self._rolling_on or self.scene_parts is not None:
                 self._arb_fields |= A.TOTAL_IMPULSE
@@ -388,9 +401,7 @@ class PymunkBackend(Backend):
             self._scratch = self._new_scratch(max(1024, 4 * n), len(ids), n)
         self._buf_arb = batch.Buffer()
         self._torque = np.zeros(len(ids))  # [N m], rolling torques for the next step (0 for the chamber)
-        self._buf_torque = batch.Buffer()
-        self._buf_torque.set_float_buf(self._torque)
-        self._torque_field = B.TORQUE
+        self._write_torque = self.transfers.writer("torque", self._torque)
         self._vel_prev = self._read_velocities()
         self._translating = scene.motion.translates  # vibration or revolution
         self._imp = np.zeros((max(1024, 4 * n), 7))
@@ -673,14 +684,9 @@ class PymunkBackend(Backend):
             self._time = self._clock * self._dt
 
     def frame(self) -> Frame:
-        b = self._batch
-        buf = self._buf_bodies
-        buf.clear()
-        b.get_space_bodies(self.space, self._all_fields, buf)
-        every = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._layout_all.float_stride)
+        every = self._read_all()
         rec = every[: self.n]
-        lay, B = self._layout_all, b.BodyFields
-        o_a, o_p, o_v, o_w = (lay[B.ANGLE][0], lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
+        o_a, o_p, o_v, o_w = self._frame_cols
         m, t = self.scene.motion, self._time
         return Frame(
             time=t, positions=rec[:, o_p:o_p + 2].copy(), velocities=rec[:, o_v:o_v + 2].copy(),
@@ -721,6 +727,7 @@ class PymunkBackend(Backend):
             "chamber_work": "from the balls' momentum balance over each pymunk step (pymunk_kernels), wall "
                             "rolling couples included",
             "pymunk_version": self._pm.version,
+            "body_transfers": "in place (verified cpBody layout)" if self.transfers.direct else "pymunk.batch",
             "dt_auto": self.dt_auto,
             "top_speed": self.top_speed,
             "dt_limit": MAX_STEP_FRACTION * self._r_min / self.top_speed,
@@ -868,11 +875,7 @@ class PymunkBackend(Backend):
 
     def _read_velocities(self) -> np.ndarray:
         """(N + 1, 3) vx, vy, spin of the balls and the chamber."""
-        buf = self._buf_bodies
-        buf.clear()
-        b = self._batch.BodyFields
-        self._batch.get_space_bodies(self.space, b.VELOCITY | b.ANGULAR_VELOCITY, buf)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 3).copy()
+        return self._read_spins().reshape(-1, 3).copy()
 
     def _step(self, t_end: float) -> None:
         """One backend step: `substeps` pymunk steps, each reduced by the kernel. Written flat:
@@ -880,13 +883,13 @@ class PymunkBackend(Backend):
         space, batch, h, sub_n = self.space, self._batch, self._h, self._sub
         kern, rolling, fields = self._kern, self._rolling_on, self._fields
         frombuffer, f64, u64 = np.frombuffer, np.float64, np.uint64
-        bufb, bufa = self._buf_bodies, self._buf_arb
+        bufa = self._buf_arb
         for sub in range(sub_n):
             self._pymunk_steps += 1
             timed = self._pymunk_steps % TIMING_STRIDE == 0  # for meta['effect_cost']
             c0 = time.process_time() if timed else 0.0
             if rolling:
-                batch.set_space_bodies(space, self._torque_field, self._buf_torque)
+                self._write_torque()
             if fields is not None:  # the drag, electrostatic and magnetic forces of this step
                 fields.before(t_end - (sub_n - 1 - sub) * h, h, self._cost if timed else None)
             c1 = time.process_time() if timed else 0.0
@@ -895,9 +898,7 @@ class PymunkBackend(Backend):
             if kern is None:
                 self._after_step(timed, c0, c1, h, first_row)
                 continue
-            bufb.clear()
-            batch.get_space_bodies(space, self._state_fields, bufb)
-            state = frombuffer(bufb.float_buf(), dtype=f64).reshape(-1, self._sstride)
+            state = self._read_state()
             bufa.clear()
             batch.get_space_arbiters(space, self._arb_fields, bufa)
             ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
@@ -958,21 +959,14 @@ class _FieldForces:
         self.nb = len(backend._torque)  # every body: the balls, the chamber, rigid parts
         self.forces = np.zeros((self.nb, 2))
         self.torques = np.zeros(self.nb)
-        batch = backend._batch
-        self.buf_state, self.buf_force, self.buf_torque = batch.Buffer(), batch.Buffer(), batch.Buffer()
-        self.buf_force.set_float_buf(self.forces.ravel())
-        self.buf_torque.set_float_buf(self.torques)
-        B = batch.BodyFields
-        self.fields = B.POSITION | B.VELOCITY | B.ANGULAR_VELOCITY
-        lay = batch.get_body_layout(self.fields)
-        self.cols = (lay[B.POSITION][0], lay[B.VELOCITY][0], lay[B.ANGULAR_VELOCITY][0])
+        tr, names = backend.transfers, ("position", "velocity", "angular_velocity")
+        self._read = tr.reader(names)
+        self.cols = tuple(tr.columns(names)[1][k] for k in names)
+        self._write_force, self._write_torque = tr.writer("force", self.forces), tr.writer("torque", self.torques)
         self.pose = None
 
     def _state(self) -> np.ndarray:
-        b = self.backend
-        self.buf_state.clear()
-        b._batch.get_space_bodies(b.space, self.fields, self.buf_state)
-        return np.frombuffer(self.buf_state.float_buf(), dtype=np.float64).reshape(self.nb, -1)[: self.n]
+        return self._read()[: self.n]
 
     def before(self, t: float, h: float, cost: np.ndarray | None) -> None:
         """Forces for the step of length h [s] ending at t [s] set on the bodies."""
@@ -1000,11 +994,11 @@ class _FieldForces:
                 if cost is not None:
                     cost[slot] += time.process_time() - c
         self.forces[: self.n] = balls.acc
-        b._batch.set_space_bodies(b.space, b._batch.BodyFields.FORCE, self.buf_force)
+        self._write_force()
         if self.rotational:
             self.torques[:] = b._torque
             self.torques[: self.n] += balls.alpha
-            b._batch.set_space_bodies(b.space, b._batch.BodyFields.TORQUE, self.buf_torque)
+            self._write_torque()
         if b._kern is not None:  # the chamber's momentum balance (pymunk_kernels) must not count them as its own
             b._vel_prev[: self.n, :2] += h * balls.acc / b.m_inertial[:, None]
             b._vel_prev[: self.n, 2] += h * balls.alpha / b.inertia

@@ -1,0 +1,51 @@
+"""Compiled reads and writes of doubles at raw addresses, for
+:class:`drumsim.backends.pymunk_bodies.DirectBodies` (which says why, and checks before any of this
+runs that the addresses and offsets are pymunk's)."""
+from __future__ import annotations
+
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+from .compiled import jit
+
+
+@intrinsic
+def _load(typingctx, address):
+    """The double at ``address`` (uint64)."""
+    from llvmlite import ir
+
+    def codegen(context, builder, signature, args):
+        return builder.load(builder.inttoptr(args[0], ir.DoubleType().as_pointer()))
+
+    return types.float64(types.uint64), codegen
+
+
+@intrinsic
+def _store(typingctx, address, value):
+    """Store the double ``value`` at ``address`` (uint64)."""
+    from llvmlite import ir
+
+    def codegen(context, builder, signature, args):
+        builder.store(args[1], builder.inttoptr(args[0], ir.DoubleType().as_pointer()))
+        return context.get_dummy_value()
+
+    return types.void(types.uint64, types.float64), codegen
+
+
+@jit
+def gather(addresses, words, out):
+    """out[b, c] = word words[c] (8-byte units) of the struct at addresses[b]; columns with
+    words[c] < 0 are left as they are."""
+    for b in range(addresses.shape[0]):
+        for c in range(words.shape[0]):
+            if words[c] >= 0:
+                out[b, c] = _load(addresses[b] + np.uint64(8 * words[c]))
+
+
+@jit
+def scatter(addresses, words, values):
+    """Word words[c] of the struct at addresses[b] = values[b, c]."""
+    for b in range(addresses.shape[0]):
+        for c in range(words.shape[0]):
+            _store(addresses[b] + np.uint64(8 * words[c]), values[b, c])
