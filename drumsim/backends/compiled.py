@@ -10,9 +10,11 @@ convex circles ``conv`` (K, 3), all in the chamber's body frame.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 import types as pytypes
+from pathlib import Path
 
 import numpy as np
 from numba import njit, types
@@ -21,13 +23,48 @@ from numba.extending import intrinsic
 from .. import geometry
 from ..effects import contact, drag, electrostatic, friction, magnetic, rolling
 
-jit = njit(cache=True, fastmath=False)
+def drop_stale_kernel_caches(package: Path = Path(__file__).resolve().parent.parent) -> bool:
+    """Delete drumsim's cached machine code if any source the kernels are compiled from changed.
+
+    numba keys a cached function on its own file's timestamp only, so an edit to a law it calls in
+    another module (``effects``, ``geometry``) left the old code in use: a checkout's cached contact
+    kernel ran a superseded tangential force, 8 % slower and a round-off apart from a fresh compile.
+    The sources (``backends/``, ``effects/``, ``geometry.py``) are hashed together; when the hash
+    differs from the one kept beside the cache, the cache files are removed and compile afresh.
+    Only the caches in the source tree (numba's default); returns whether any were removed."""
+    sources = sorted([*package.glob("backends/*.py"), *package.glob("effects/*.py"), package / "geometry.py"])
+    digest = hashlib.sha256(b"".join(p.name.encode() + p.read_bytes() for p in sources)).hexdigest()
+    stamp = package / "backends" / "__pycache__" / "kernel_sources.sha256"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return False
+        removed = False
+        for folder in {p.parent / "__pycache__" for p in sources}:
+            for f in [*folder.glob("*.nbi"), *folder.glob("*.nbc")]:
+                f.unlink(missing_ok=True)
+                removed = True
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+        return removed
+    except OSError:  # a read-only install: numba caches elsewhere, nothing to drop here
+        return False
+
+
+drop_stale_kernel_caches()
+
+#: IEEE arithmetic exactly as written (no fastmath: no reordering, the same bits on every run),
+#: and numpy's error model: a float division by zero gives inf or nan (which the run's health
+#: checks catch as a non-finite state) instead of raising ZeroDivisionError from inside a kernel.
+#: Python's model puts a test and an exception exit on every division and every inlined call; without
+#: them the same code, bit for bit the same results, ran 1.27x faster (1.19-1.31, 5 interleaved
+#: pairs) on the LAMMPS deck's bed at N = 2000 (comparisons/bench_vs_lammps.py's child).
+jit = njit(cache=True, fastmath=False, error_model="numpy")
 #: for a small function called once per contact with tuples of arrays: inlined into its callers
 #: (numba IR), which measured 10-15 % faster at N = 2000 than a call (comparisons/bench_hertz.py)
-jit_inline = njit(cache=True, fastmath=False, inline="always")
+jit_inline = njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 #: for a loop over chunks of balls (``prange``) that numba runs on its threads; compiled only
 #: when a run asks for threads (the same source, compiled with :data:`jit`, runs them in turn)
-jit_parallel = njit(cache=True, fastmath=False, parallel=True)
+jit_parallel = njit(cache=True, fastmath=False, error_model="numpy", parallel=True)
 
 
 
