@@ -83,7 +83,7 @@ class BatchBodies:
     def writer(self, name: str, values: np.ndarray) -> Callable[[], None]:
         batch, space, flag = self.batch, self.space, _batch_field(self.batch, name)
         buf = batch.Buffer()
-        buf.set_float_buf(values.reshape(-1))
+        buf.set_float_buf(_by_reference(values, self.n_bodies, name))
 
         def write() -> None:
             batch.set_space_bodies(space, flag, buf)
@@ -118,9 +118,7 @@ class DirectBodies(BatchBodies):
         return read
 
     def writer(self, name: str, values: np.ndarray) -> Callable[[], None]:
-        flat = values.reshape(self.n_bodies, WIDTH[name])
-        if not np.shares_memory(flat, values):
-            raise ValueError("values must be contiguous: the writer keeps them by reference")
+        flat = _by_reference(values, self.n_bodies, name).reshape(self.n_bodies, WIDTH[name])
         words = WORD[name] + np.arange(WIDTH[name], dtype=np.int64)
         scatter, addresses = self.kernels.scatter, self.addresses
 
@@ -128,6 +126,16 @@ class DirectBodies(BatchBodies):
             scatter(addresses, words, flat)
 
         return write
+
+
+def _by_reference(values: np.ndarray, n_bodies: int, name: str) -> np.ndarray:
+    """``values`` as one flat view (bodies x the field's components), never a copy: a writer
+    keeps it and writes whatever it holds when called."""
+    flat = values.reshape(-1)
+    if values.dtype != np.float64 or flat.size != n_bodies * WIDTH[name] or not np.shares_memory(flat, values):
+        raise ValueError(f"the {name} writer needs a contiguous float64 array of {n_bodies} x {WIDTH[name]} "
+                         "values (it keeps them by reference)")
+    return flat
 
 
 def body_addresses(bodies) -> np.ndarray:
