@@ -38,12 +38,17 @@ def _batch_field(batch, name: str):
     return getattr(batch.BodyFields, name.upper())
 
 
-def _columns(batch, names: tuple[str, ...]) -> tuple[int, dict[str, int]]:
-    """The float stride and each field's first column in pymunk.batch's layout of these fields."""
+def _flags(batch, names: tuple[str, ...]):
+    """pymunk.batch's BodyFields for these fields."""
     flags = _batch_field(batch, names[0])
     for name in names[1:]:
         flags |= _batch_field(batch, name)
-    lay = batch.get_body_layout(flags)
+    return flags
+
+
+def _columns(batch, names: tuple[str, ...]) -> tuple[int, dict[str, int]]:
+    """The float stride and each field's first column in pymunk.batch's layout of these fields."""
+    lay = batch.get_body_layout(_flags(batch, names))
     return lay.float_stride, {name: lay[_batch_field(batch, name)][0] for name in names}
 
 
@@ -66,10 +71,7 @@ class BatchBodies:
         return _columns(self.batch, names)
 
     def reader(self, names: tuple[str, ...]) -> Callable[[], np.ndarray]:
-        batch, space = self.batch, self.space
-        flags = _batch_field(batch, names[0])
-        for name in names[1:]:
-            flags |= _batch_field(batch, name)
+        batch, space, flags = self.batch, self.space, _flags(self.batch, names)
         stride = self.columns(names)[0]
         buf = batch.Buffer()
 
@@ -105,7 +107,9 @@ class DirectBodies(BatchBodies):
 
     def reader(self, names: tuple[str, ...]) -> Callable[[], np.ndarray]:
         stride, first = self.columns(names)
-        words = np.full(stride, -1, np.int64)  # the struct word of each column (-1: batch pads it)
+        if stride != sum(WIDTH[name] for name in names):
+            raise RuntimeError("pymunk.batch pads this layout; DirectBodies does not know its columns")
+        words = np.empty(stride, np.int64)  # the struct word of each column
         for name in names:
             words[first[name]:first[name] + WIDTH[name]] = WORD[name] + np.arange(WIDTH[name])
         out = np.zeros((self.n_bodies, stride))

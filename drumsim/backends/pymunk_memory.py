@@ -35,12 +35,10 @@ def _store(typingctx, address, value):
 
 @jit
 def gather(addresses, words, out):
-    """out[b, c] = word words[c] (8-byte units) of the struct at addresses[b]; columns with
-    words[c] < 0 are left as they are."""
+    """out[b, c] = word words[c] (8-byte units) of the struct at addresses[b]."""
     for b in range(addresses.shape[0]):
         for c in range(words.shape[0]):
-            if words[c] >= 0:
-                out[b, c] = _load(addresses[b] + np.uint64(8 * words[c]))
+            out[b, c] = _load(addresses[b] + np.uint64(8 * words[c]))
 
 
 @jit
