@@ -15,8 +15,8 @@ every step, and every arbiter's impulse read), which raw pymunk would pay too to
 "raw pymunk + bulk I/O" steps another copy of that space and does, around each step, only the
 bulk transfers the adapter needs for rolling resistance, the way the adapter makes them (a torque
 written to every body and the bodies' position, velocity and spin read through
-``drumsim.backends.pymunk_bodies``, in place where verified; every arbiter's bodies, first-contact
-flag, normal and impulse read through ``pymunk.batch``) and nothing with them: the floor of the
+``drumsim.backends.pymunk_bodies``, and every arbiter's bodies, first-contact flag, normal and
+impulse read through ``drumsim.backends.pymunk_arbiters``, each in place where verified) and nothing with them: the floor of the
 adapter's transfers before it computes anything.
 
 Timing: this process's CPU seconds (``time.process_time``). The machine is shared and its speed
@@ -73,26 +73,27 @@ def raw_copy(adapter):
 
 
 def bulk_io_step(space, h: float):
-    """A step of ``space`` with the adapter's bulk transfers around it, as a function of no arguments."""
+    """A step of ``space`` with the adapter's bulk transfers around it (its body transfers and
+    arbiter reads, in place where verified), as a function of no arguments."""
     import pymunk.batch as batch
 
+    from drumsim.backends.pymunk_arbiters import arbiter_reads
     from drumsim.backends.pymunk_bodies import body_transfers
 
     A = batch.ArbiterFields
-    arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL | A.TOTAL_IMPULSE
     bodies = list(space.bodies)
     transfers = body_transfers(space, bodies)
     torque = np.zeros(len(bodies))  # zeros: the write costs the same whatever the values
     write_torque = transfers.writer("torque", torque)
     read_state = transfers.reader(("position", "velocity", "angular_velocity"))
-    buf_arb = batch.Buffer()
+    read_arbiters = arbiter_reads(space, bodies, A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
+                                  | A.TOTAL_IMPULSE).read
 
     def step():
         write_torque()
         space.step(h)
         read_state()
-        buf_arb.clear()
-        batch.get_space_arbiters(space, arb_fields, buf_arb)
+        read_arbiters()
 
     return step
 
@@ -152,8 +153,6 @@ def bench(sizes, settle: float, spans: dict[str, float], chunks: int) -> list[di
 def breakdown(sizes, settle: float, steps: int) -> str:
     """Where the adapter's step goes, rolling on: each pymunk call and the kernel timed in place
     (CPU seconds, wrapped), the rest (Python, the chamber's pose) by difference, as % of space.step."""
-    import types
-
     out = [f"{'N':>6} " + " ".join(f"{k:>12}" for k in ("torque write", "body read", "arbiter read", "kernel",
                                                           "rest", "total"))]
     for n in sizes:
@@ -169,8 +168,8 @@ def breakdown(sizes, settle: float, steps: int) -> str:
                 return out
             return g
 
-        b = sim._batch  # the adapter's own calls, wrapped where it makes them
-        sim._batch = types.SimpleNamespace(get_space_arbiters=clocked("arbiter read", b.get_space_arbiters))
+        # the adapter's own calls, wrapped where it makes them
+        sim.arbiters.read = clocked("arbiter read", sim.arbiters.read)
         sim._read_state = clocked("body read", sim._read_state)
         sim._write_torque = clocked("torque write", sim._write_torque)
         sim._kern = clocked("kernel", sim._kern)

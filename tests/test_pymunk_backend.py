@@ -361,3 +361,69 @@ def test_in_place_transfers_are_not_used_where_they_are_not_verified(monkeypatch
 def test_body_transfers_option_is_validated():
     with pytest.raises(BackendError, match="body_transfers.*'auto' or 'batch'"):
         build(load_scene("rolling"), options={"body_transfers": "fast"})
+
+
+@pytest.mark.parametrize("name", ["rolling", "wet_barrel", "cataracting"])
+def test_in_place_arbiter_reads_give_the_run_pymunk_batch_gives(name):
+    """The adapter's arbiters read in place from Chipmunk's structs (pymunk_arbiters.DirectArbiters)
+    against the same through pymunk.batch: with rolling torques from the impulses (rolling), with
+    collision handlers for the wet restitution (wet_barrel), without rolling (cataracting, no impulse
+    column); the same run to the last bit, and the in-place reader never had to fall back."""
+    scene = load_scene(name)
+    direct, batch = build(scene), build(scene, options={"arbiter_reads": "batch"})
+    assert direct.arbiters.direct and not batch.arbiters.direct
+    for sim in (direct, batch):
+        sim.settle(0.02)
+        sim.advance(0.03)
+    assert direct.arbiters.direct and direct.arbiters.reason == ""
+    fa, fb = direct.frame(), batch.frame()
+    for key in ("positions", "velocities", "angles", "spins"):
+        assert np.array_equal(getattr(fa, key), getattr(fb, key)), key
+    assert fa.chamber_work == fb.chamber_work and np.array_equal(direct._torque, batch._torque)
+    ia, ib = direct.take_impacts(), batch.take_impacts()
+    assert len(ia) > 0 and np.array_equal(ia.position, ib.position) and np.array_equal(ia.normal_speed, ib.normal_speed)
+    assert direct.meta()["arbiter_reads"].startswith("in place") and batch.meta()["arbiter_reads"] == "pymunk.batch"
+
+
+def test_in_place_arbiter_rows_are_pymunk_batchs_and_fall_back_where_they_could_differ(monkeypatch):
+    """The probe space (handlers both ways round, a cached arbiter) agrees; rows beyond the reader's
+    first capacity are all read; a wrong struct offset is caught by the first read's check against
+    pymunk.batch, which then serves every read; a wrong user-data offset, or a field the direct
+    reader does not know (the parts' contact points), gives pymunk.batch from the start."""
+    import pymunk
+    import pymunk.batch
+
+    from drumsim.backends import pymunk_arbiters as pa
+
+    assert pa.probe_agrees()
+    space = pymunk.Space()
+    space.gravity = (0.0, -9.81)
+    space.add(pymunk.Segment(space.static_body, (-50.0, 0.0), (50.0, 0.0), 0.1))
+    bodies = []
+    for k in range(12):  # a row of touching balls on the floor: 23 arbiters
+        b = pymunk.Body(1.0, 0.5)
+        b.position = (1.95 * k, 0.95)
+        space.add(b, pymunk.Circle(b, 1.0))
+        bodies.append(b)
+    space.step(0.01)
+    A = pymunk.batch.ArbiterFields
+    fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL | A.TOTAL_IMPULSE
+    ref = pa.BatchArbiters(space, fields).read()
+    assert len(ref[0]) == 23
+    reader = pa.arbiter_reads(space, bodies, fields)
+    assert reader.direct
+    reader._grow(4)
+    assert pa.same_rows(reader.read(), ref) and reader.direct and len(reader._ai) >= 23
+
+    wrong = pa.DirectArbiters(space, fields)
+    wrong._offsets[4] += 8  # the normal read from the wrong word
+    assert pa.same_rows(wrong.read(), ref) and not wrong.direct and "differed" in wrong.reason
+    assert pa.same_rows(wrong.read(), ref)
+    assert not pa.arbiter_reads(space, bodies, fields | A.POINT_A_1).direct
+    monkeypatch.setattr(pa, "USER_DATA_BYTE", pa.USER_DATA_BYTE + 8)
+    assert not pa.arbiter_reads(space, bodies, fields).direct
+
+
+def test_arbiter_reads_option_is_validated():
+    with pytest.raises(BackendError, match="arbiter_reads.*'auto' or 'batch'"):
+        build(load_scene("rolling"), options={"arbiter_reads": "fast"})

@@ -15,9 +15,10 @@ stiffness). What the adapter does, per step of ``dt``:
    balls to (x + h v: pymunk moves positions first, then applies forces to velocities, so this is
    symplectic Euler) and the velocities before it, set as the bodies' forces and torques;
 3. ``space.step(dt)`` (``substeps`` times, dt / substeps each);
-4. the bodies' state and the arbiters read in bulk, only the fields needed (the arbiters through
-   ``pymunk.batch``; the bodies, and the torques of step 2, in place in Chipmunk's structs where
-   that is verified: :mod:`drumsim.backends.pymunk_bodies`, option ``body_transfers``), and
+4. the bodies' state and the arbiters read in bulk, only the fields needed (in place in
+   Chipmunk's structs where that is verified, else through ``pymunk.batch``: the bodies, and the
+   torques of step 2, :mod:`drumsim.backends.pymunk_bodies`, option ``body_transfers``; the
+   arbiters, :mod:`drumsim.backends.pymunk_arbiters`, option ``arbiter_reads``), and
    reduced by one compiled kernel (:mod:`drumsim.backends.pymunk_kernels`): the chamber's
    work and angular impulse from the balls' momentum balance, new contacts as
    :class:`~drumsim.result.Impacts` rows, the next rolling torques.
@@ -190,6 +191,11 @@ class PymunkBackend(Backend):
                     "where they are verified against pymunk's getters; else pymunk.batch) or 'batch' (always "
                     "pymunk.batch); the same numbers either way (drumsim.backends.pymunk_bodies)",
             lambda v: v in ("auto", "batch"), "'auto' or 'batch'"),
+        "arbiter_reads": BackendOption(
+            "auto", "'auto' (each step's contacts read in place from Chipmunk's arbiter structs, where that "
+                    "is verified against pymunk.batch; else pymunk.batch) or 'batch' (always pymunk.batch); "
+                    "the same numbers either way (drumsim.backends.pymunk_arbiters)",
+            lambda v: v in ("auto", "batch"), "'auto' or 'batch'"),
     }
 
     def __init__(self, scene: Scene, balls: InitialBalls, *, dt: float | None = None,
@@ -198,7 +204,7 @@ class PymunkBackend(Backend):
         import pymunk
         import pymunk.batch as batch
 
-        self._pm, self._batch = pymunk, batch
+        self._pm = pymunk
         opt = self.option_values
         n = balls.n
         self.n = n
@@ -358,9 +364,11 @@ class PymunkBackend(Backend):
         self._frame_cols = tuple(self.transfers.columns(frame_fields)[1][k] for k in frame_fields)
         self._read_spins = self.transfers.reader(("velocity", "angular_velocity"))
         self._kern = None
+        self.arbiters = None  # a pymunk_arbiters reader, with contact
         if self._contact_on:
             from . import pymunk_kernels
             from .compiled import segment_bounds
+            from .pymunk_arbiters import arbiter_reads
 
             self._kern = pymunk_kernels.after_step
             # at most half full: every arbiter looks two bodies up, and pymunk's step has evicted the
@@ -377,18 +385,19 @@ class PymunkBackend(Backend):
             cols = self.transfers.columns(state_fields)[1]
             self._angle_col = cols["angle"] if self.scene_parts is not None else 0
             self._scols = (cols["position"], cols["velocity"], cols["angular_velocity"])
-            self._arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
+            arb_fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL
             if self._rolling_on or self.scene_parts is not None:
-                self._arb_fields |= A.TOTAL_IMPULSE
+                arb_fields |= A.TOTAL_IMPULSE
             if self.scene_parts is not None:
-                self._arb_fields |= A.CONTACT_COUNT | A.POINT_A_1 | A.POINT_B_1 | A.POINT_A_2 | A.POINT_B_2
-            lay = batch.get_arbiter_layout(self._arb_fields)
-            self._istride, self._fstride = lay.int_stride, lay.float_stride
-            self._acols = (lay[A.BODY_A_ID][0], lay[A.BODY_B_ID][0], lay[A.IS_FIRST_CONTACT][0], lay[A.NORMAL][0],
-                           lay[A.TOTAL_IMPULSE][0] if (self._rolling_on or self.scene_parts is not None) else 0)
+                arb_fields |= A.CONTACT_COUNT | A.POINT_A_1 | A.POINT_B_1 | A.POINT_A_2 | A.POINT_B_2
+            self.arbiters = arbiter_reads(space, self.bodies + [self.chamber] + self._part_bodies_in_order, arb_fields,
+                                          allow_direct=opt["arbiter_reads"] == "auto")
+            col = self.arbiters.column
+            self._acols = (col("BODY_A_ID"), col("BODY_B_ID"), col("IS_FIRST_CONTACT"), col("NORMAL"),
+                           col("TOTAL_IMPULSE") if (self._rolling_on or self.scene_parts is not None) else 0)
             if self.scene_parts is not None:
-                self._pcols = tuple(lay[f][0] for f in (A.CONTACT_COUNT, A.POINT_A_1, A.POINT_B_1, A.POINT_A_2,
-                                                        A.POINT_B_2))
+                self._pcols = tuple(col(f) for f in ("CONTACT_COUNT", "POINT_A_1", "POINT_B_1", "POINT_A_2",
+                                                     "POINT_B_2"))
             gx, gy = space.gravity
             self._kern_balls = (self.m_inertial, self.inertia, self.r, self.mat, float(gx), float(gy))
             seg = np.ascontiguousarray(geom.segments, dtype=float).reshape(-1, 4)
@@ -399,7 +408,6 @@ class PymunkBackend(Backend):
             # the kernel's work arrays, reused from step to step (grown when the arbiters outnumber them)
             self._new_scratch = pymunk_kernels.new_scratch
             self._scratch = self._new_scratch(max(1024, 4 * n), len(ids), n)
-        self._buf_arb = batch.Buffer()
         self._torque = np.zeros(len(ids))  # [N m], rolling torques for the next step (0 for the chamber)
         self._write_torque = self.transfers.writer("torque", self._torque)
         self._vel_prev = self._read_velocities()
@@ -728,6 +736,9 @@ class PymunkBackend(Backend):
                             "rolling couples included",
             "pymunk_version": self._pm.version,
             "body_transfers": "in place (verified cpBody layout)" if self.transfers.direct else "pymunk.batch",
+            "arbiter_reads": None if self.arbiters is None else
+            "in place (verified cpArbiter reads)" if self.arbiters.direct else
+            "pymunk.batch" + (f" ({self.arbiters.reason})" if self.arbiters.reason else ""),
             "dt_auto": self.dt_auto,
             "top_speed": self.top_speed,
             "dt_limit": MAX_STEP_FRACTION * self._r_min / self.top_speed,
@@ -880,10 +891,9 @@ class PymunkBackend(Backend):
     def _step(self, t_end: float) -> None:
         """One backend step: `substeps` pymunk steps, each reduced by the kernel. Written flat:
         its Python runs once per pymunk step."""
-        space, batch, h, sub_n = self.space, self._batch, self._h, self._sub
+        space, h, sub_n = self.space, self._h, self._sub
         kern, rolling, fields = self._kern, self._rolling_on, self._fields
-        frombuffer, f64, u64 = np.frombuffer, np.float64, np.uint64
-        bufa = self._buf_arb
+        read_arbiters = self.arbiters.read if kern is not None else None
         for sub in range(sub_n):
             self._pymunk_steps += 1
             timed = self._pymunk_steps % TIMING_STRIDE == 0  # for meta['effect_cost']
@@ -899,10 +909,7 @@ class PymunkBackend(Backend):
                 self._after_step(timed, c0, c1, h, first_row)
                 continue
             state = self._read_state()
-            bufa.clear()
-            batch.get_space_arbiters(space, self._arb_fields, bufa)
-            ai = frombuffer(bufa.int_buf(), dtype=u64).reshape(-1, self._istride)
-            af = frombuffer(bufa.float_buf(), dtype=f64).reshape(-1, self._fstride)
+            ai, af = read_arbiters()
             if len(self._imp) - self._imp_n[0] < len(ai):
                 self._imp = np.concatenate([self._imp, np.zeros((len(self._imp) + len(ai), 7))])
             if len(ai) > len(self._scratch[2]):

@@ -47,3 +47,34 @@ def scatter(addresses, words, values):
     for b in range(addresses.shape[0]):
         for c in range(words.shape[0]):
             _store(addresses[b] + np.uint64(8 * words[c]), values[b, c])
+
+
+@intrinsic
+def _load_word(typingctx, address):
+    """The 8-byte unsigned integer (or pointer) at ``address`` (uint64)."""
+    from llvmlite import ir
+
+    def codegen(context, builder, signature, args):
+        return builder.load(builder.inttoptr(args[0], ir.IntType(64).as_pointer()))
+
+    return types.uint64(types.uint64), codegen
+
+
+def _integer_load(bits: int, doc: str):
+    """An intrinsic: the signed integer of ``bits`` bits at an address (uint64), widened to int64."""
+
+    def load(typingctx, address):
+        from llvmlite import ir
+
+        def codegen(context, builder, signature, args):
+            value = builder.load(builder.inttoptr(args[0], ir.IntType(bits).as_pointer()))
+            return builder.sext(value, ir.IntType(64))
+
+        return types.int64(types.uint64), codegen
+
+    load.__doc__ = doc
+    return intrinsic(load)
+
+
+_load_int32 = _integer_load(32, "The C int (an enum) at the address.")
+_load_int8 = _integer_load(8, "The one-byte cpBool at the address.")
