@@ -49,6 +49,40 @@ def test_binned_build_reports_the_room_it_needs():
     assert k.build_pairs_cells(x, r, 0.0, start, full) == need
 
 
+@pytest.mark.parametrize("nch", [1, 2, 3, 4])
+def test_the_pair_search_split_into_chunks_lists_the_serial_search_pairs(nch):
+    """build_pairs_split (the rebuild's search on threads; here its serial twin, the same source)
+    against build_pairs_binned: the same start and j arrays, or, where a chunk's rows do not fit the
+    region its share of the old list gave it, a refusal (the rebuild then searches serially), and
+    -needed where the whole list does not fit."""
+    from drumsim.backends import neighbour_kernels as nk
+
+    rng = np.random.default_rng(11)
+    n = 500
+    x = rng.uniform(-0.04, 0.04, (n, 2))
+    x[: n // 5] = x[0] + rng.uniform(-0.004, 0.004, (n // 5, 2))  # a dense corner: uneven chunks
+    r = rng.uniform(0.001, 0.003, n)
+    skin = 0.0005
+    cid, cstart, members, ncx = nk.bin_balls(x, nk._cut_off(r, skin), 4 * n + 64)
+    start, nbj = np.zeros(n + 1, np.int64), np.zeros(50 * n, np.int64)
+    count = nk.build_pairs_binned(x, r, skin, cid, cstart, members, ncx, start, nbj)
+    assert count > n
+    for old_start in (start, np.zeros(n + 1, np.int64)):  # the old list as guide; none (a first build)
+        s2, j2 = np.zeros(n + 1, np.int64), np.zeros(50 * n, np.int64)
+        fitted, c2 = nk.build_pairs_split_serial(x, r, skin, cid, cstart, members, ncx, s2, j2, old_start, nch)
+        assert fitted and c2 == count
+        assert np.array_equal(s2, start) and np.array_equal(j2[:count], nbj[:count])
+    # room for exactly the list, an old list that puts all of it in the first chunk
+    lopsided = np.full(n + 1, count, np.int64)
+    lopsided[0] = 0
+    s3, j3 = np.zeros(n + 1, np.int64), np.zeros(count, np.int64)
+    fitted, _ = nk.build_pairs_split_serial(x, r, skin, cid, cstart, members, ncx, s3, j3, lopsided, nch)
+    assert fitted == (nch == 1)
+    s4, j4 = np.zeros(n + 1, np.int64), np.zeros(count - 1, np.int64)  # one pair too few
+    fitted, c4 = nk.build_pairs_split_serial(x, r, skin, cid, cstart, members, ncx, s4, j4, start, nch)
+    assert not fitted or c4 == -count
+
+
 def test_renumbered_run_is_the_unrenumbered_run_mapped_back():
     plain = bed(sort_every=0)
     sorted_ = bed(sort_every=1)  # renumber at every rebuild
@@ -88,9 +122,60 @@ def test_the_split_into_chunks_gives_the_one_chunk_run_bit_for_bit(monkeypatch):
 
 @pytest.mark.slow  # compiling the parallel kernels takes 1-2 CPU minutes
 def test_threads_give_the_one_thread_run_bit_for_bit():
-    one = bed(duration=0.004, threads=1, sort_every=1)
-    for threads in (2, 3):  # 3: more chunks than numba has threads (2 on the test machines)
-        assert_bit_identical(bed(duration=0.004, threads=threads, sort_every=1), one)
+    """The chunks on numba's threads, and the rebuild's passes with them (the list renumbered at
+    every rebuild, and at every 2nd: the old list translated, or copied, on the threads; the first
+    rebuild is the start's, serial)."""
+    for sort_every in (1, 2):
+        one = bed(duration=0.004, threads=1, sort_every=sort_every)
+        assert one.meta["neighbor_rebuilds"] >= 2
+        for threads in (2, 3):  # 3: more chunks than numba has threads (2 on the test machines)
+            assert_bit_identical(bed(duration=0.004, threads=threads, sort_every=sort_every), one)
+
+
+@pytest.mark.slow  # compiles the parallel passes
+def test_the_rebuilds_passes_on_threads_do_what_the_serial_ones_do():
+    """Each pass the rebuild runs on threads against its serial self on a settled bed's own list
+    (with history in its contacts): the old list's copy, the pair search, the history carried over,
+    the pairs' constants, the wall candidates."""
+    from drumsim.backends import neighbour_kernels as nk
+    from drumsim.backends.hertz import HertzBackend
+    from drumsim.initial import initial_balls
+
+    scene = drumsim.load_scene("hexagonal_barrel")
+    sim = HertzBackend(scene, initial_balls(scene, 0))
+    sim.settle(0.15)  # fallen and touching
+    b, s, nbr, pairs, walls = sim._balls(), sim._scratch, sim._neighbours(), sim._pairs(), sim._walls()
+    count = pairs.start[-1]
+    assert pairs.on[:count].sum() > len(b.r) and np.any(pairs.h[:count, 0] != 0.0)
+
+    def clone(t):
+        return type(t)(*[a.copy() for a in t])
+
+    def same(a, b, listed=None, fields=None):
+        return all(np.array_equal(x if listed is None or f == "start" else x[:listed],
+                                  y if listed is None or f == "start" else y[:listed])
+                   for f, x, y in zip(a._fields, a, b) if fields is None or f in fields)
+
+    for nch in (2, 3):
+        one, many = clone(nbr.spare), clone(nbr.spare)
+        nk.copy_pairs(pairs, one)
+        nk.copy_pairs_split(pairs, many, nch)
+        assert same(one, many, count) and same(one, pairs, count, ("start", "j", "h", "on"))  # the spare has no k
+        x, r = s.xt, b.r
+        cid, cstart, members, ncx = nk.bin_balls(x, nk._cut_off(r, nbr.skin), 4 * len(r) + 64)
+        new1, new2 = clone(pairs), clone(pairs)
+        c1 = nk.build_pairs_binned(x, r, nbr.skin, cid, cstart, members, ncx, new1.start, new1.j)
+        fitted, c2 = nk.build_pairs_split(x, r, nbr.skin, cid, cstart, members, ncx, new2.start, new2.j,
+                                          pairs.start, nch)
+        assert fitted and c1 == c2 and np.array_equal(new1.start, new2.start) and np.array_equal(new1.j[:c1], new2.j[:c1])
+        nk.carry_history(one, new1)
+        nk.carry_history_split(one, new2, nch)
+        k.pair_constants(b, sim._normal(), sim._friction(), new1)
+        k.pair_constants_split(b, sim._normal(), sim._friction(), new2, nch)
+        assert same(new1, new2, c1)
+        w1, w2 = clone(walls), clone(walls)
+        assert nk.build_walls(nbr.xb, r, nbr.skin, w1) and nk.build_walls_split(nbr.xb, r, nbr.skin, w2, nch)
+        assert same(w1, w2)
 
 
 def test_the_pairs_constants_are_the_contact_laws_for_the_balls_listed_now():

@@ -12,8 +12,9 @@ are therefore summed in exactly the serial order, and the logs (impact rows, con
 chamber's work) are merged in chunk order, which is the serial order: **any thread count gives bit-
 identical results** (tested for 1 to 4 chunks), and the choice of numba threading layer (which
 thread takes which chunk) does not matter. Per step: one parallel region for the edge pairs, one for
-everything else (forces, kick, the next step's trial drift and rebuild test); the rebuild and the
-merges are serial.
+everything else (forces, kick, the next step's trial drift and rebuild test); the merges, the
+binning of a rebuild and the split itself (:func:`partition`) are serial, and the rest of a
+rebuild runs on the threads by ball ranges, the same list (:func:`.hertz_kernels.rebuild`).
 """
 from __future__ import annotations
 

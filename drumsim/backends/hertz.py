@@ -794,7 +794,7 @@ class HertzBackend(Backend):
             k.body_positions(s.xt, pose, self.xb)
             while True:
                 status = k.rebuild(self._balls(), s, self._neighbours(), self._pairs(), self._walls(), self.counters,
-                                   self._normal(), self._friction())
+                                   self._normal(), self._friction(), None, 1)
                 if status == k.DONE:
                     break
                 self._grow(status)

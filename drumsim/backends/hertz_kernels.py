@@ -103,7 +103,7 @@ from .compiled import (
 from .field_kernels import charge_contacts, drag_forces, electric_forces, magnetic_forces
 from .chunk_kernels import EDGE_CONTACT, EDGE_ENDED, EDGE_FIRST, merge_logs, open_logs, partition
 from .neighbour_kernels import _cut_off, bin_balls, build_pairs_binned, build_pairs_brute, build_walls, carry_history
-from .neighbour_kernels import copy_pairs
+from .neighbour_kernels import build_pairs_split, build_walls_split, carry_history_split, copy_pairs, copy_pairs_split
 # the state's types and builders that the backend (hertz.py) and the tests reach through this module
 from .chunk_kernels import Chunks, Edges, WallLog, make_chunks  # noqa: F401
 from .neighbour_kernels import Neighbours, Pairs, Walls, body_positions, build_pairs_cells  # noqa: F401
@@ -188,10 +188,13 @@ def _lap(clock, timed, slot, t0):
 
 
 @_jit
-def rebuild(b, s, nbr, pairs, walls, counters, normal, fric):
+def rebuild(b, s, nbr, pairs, walls, counters, normal, fric, threaded, nch):
     """Neighbour list and wall candidates for the trial positions ``s.xt`` (N, 2) and the
     body-frame positions ``nbr.xb``, history carried over; first, at every ``nbr.sort_every``-th
-    rebuild, the balls renumbered in cell order (:func:`renumber`). Returns DONE,
+    rebuild, the balls renumbered in cell order (:func:`renumber`). With ``threaded`` (None or
+    True), the old list's copy, the pair search, the history carried over, the pairs' constants
+    and the wall candidates on ``nch`` threads, the same list (:func:`.neighbour_kernels.build_pairs_split`;
+    at N = 100 000 on 2 threads the rebuild was 16 % of a step's wall time). Returns DONE,
     REBUILD_OVERFLOW (``counters[1]`` then holds the pairs needed) or WALLS_OVERFLOW; on overflow
     the list is the old one (renumbered with the balls), and a retry with more room gives what a
     first try with enough room would have."""
@@ -208,19 +211,33 @@ def rebuild(b, s, nbr, pairs, walls, counters, normal, fric):
         translate_pairs(pairs, inv, spare)  # the old list, in the new numbering
         cid, cstart, members, ncx = bin_balls(x, cell, 4 * n + 64)
         counters[2] += 1
-    else:
+    elif threaded is None:
         copy_pairs(pairs, spare)
+    else:
+        copy_pairs_split(pairs, spare, nch)
     if nbr.cells:
-        count = build_pairs_binned(x, r, nbr.skin, cid, cstart, members, ncx, pairs.start, pairs.j)
+        fitted = False
+        if threaded is not None:
+            fitted, count = build_pairs_split(x, r, nbr.skin, cid, cstart, members, ncx, pairs.start, pairs.j,
+                                              spare.start, nch)
+        if not fitted:
+            count = build_pairs_binned(x, r, nbr.skin, cid, cstart, members, ncx, pairs.start, pairs.j)
     else:
         count = build_pairs_brute(x, r, nbr.skin, pairs.start, pairs.j)
     if count < 0:
         copy_pairs(spare, pairs)
         counters[1] = -count
         return REBUILD_OVERFLOW
-    carry_history(spare, pairs)
-    pair_constants(b, normal, fric, pairs)
-    if not build_walls(nbr.xb, r, nbr.skin, walls):
+    if threaded is None:
+        carry_history(spare, pairs)
+        pair_constants(b, normal, fric, pairs)
+    else:
+        carry_history_split(spare, pairs, nch)
+        pair_constants_split(b, normal, fric, pairs, nch)
+    if threaded is None:
+        if not build_walls(nbr.xb, r, nbr.skin, walls):
+            return WALLS_OVERFLOW
+    elif not build_walls_split(nbr.xb, r, nbr.skin, walls, nch):
         return WALLS_OVERFLOW
     nbr.x_ref[:, :] = x
     nbr.xb_ref[:, :] = nbr.xb
@@ -248,18 +265,12 @@ def contact_constants(normal, fric, a, b, rstar, mstar):
 
 
 @_jit
-def pair_constants(b, normal, fric, pairs):
-    """Each listed pair's constants into ``pairs.k`` (K_* columns): :func:`contact_constants` and,
-    if ``pairs.k`` has more than :data:`CONTACT_CONSTANTS` columns, the effective radius and mass and
-    the effective moment of inertia of the rolling couple. Computed when the list changes
-    (:func:`rebuild`, the start of a kernel call), so that a step only reads them: they are four of
-    a contact's seven square roots and four of its divisions."""
-    if normal is None:
-        return
+def constant_rows(b, normal, fric, pairs, lo, hi):
+    """:func:`pair_constants` of the pair rows of balls lo..hi-1."""
     r, m, inertia, mat = b.r, b.m, b.inertia, b.mat
     start, nbj, k = pairs.start, pairs.j, pairs.k
     extra = k.shape[1] > CONTACT_CONSTANTS
-    for i in range(start.shape[0] - 1):
+    for i in range(lo, hi):
         for q in range(start[i], start[i + 1]):
             j = nbj[q]
             rstar = effective_radius(r[i], 1.0 / r[j])
@@ -269,6 +280,26 @@ def pair_constants(b, normal, fric, pairs):
             if extra:
                 k[q, K_RSTAR], k[q, K_MSTAR] = rstar, mstar
                 k[q, K_IEFF] = inertia[i] * inertia[j] / (inertia[i] + inertia[j])
+
+
+@_jit
+def pair_constants(b, normal, fric, pairs):
+    """Each listed pair's constants into ``pairs.k`` (K_* columns): :func:`contact_constants` and,
+    if ``pairs.k`` has more than :data:`CONTACT_CONSTANTS` columns, the effective radius and mass and
+    the effective moment of inertia of the rolling couple. Computed when the list changes
+    (:func:`rebuild`, the start of a kernel call), so that a step only reads them: they are four of
+    a contact's seven square roots and four of its divisions."""
+    if normal is None:
+        return
+    constant_rows(b, normal, fric, pairs, 0, pairs.start.shape[0] - 1)
+
+
+@_jit_parallel
+def pair_constants_split(b, normal, fric, pairs, nch):
+    """:func:`pair_constants` on ``nch`` threads (pairs are independent: the same result)."""
+    n = pairs.start.shape[0] - 1
+    for c in prange(nch):
+        constant_rows(b, normal, fric, pairs, c * n // nch, (c + 1) * n // nch)
 
 
 @_jit_inline
@@ -797,7 +828,7 @@ def run_steps(n_steps, dt, path, b, gx, gy, normal, fric, mur, pairs, walls, nbr
             # 1. neighbour upkeep (the trial state is ready)
             rebuilt = ch.flag.any()
             if rebuilt:
-                status = rebuild(b, s, nbr, pairs, walls, log.counters, normal, fric)
+                status = rebuild(b, s, nbr, pairs, walls, log.counters, normal, fric, threaded, nch)
                 if status != DONE:
                     return k, status
                 if not partition(pairs, walls, ch, eg):

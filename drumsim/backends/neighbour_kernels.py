@@ -4,7 +4,9 @@ its module docstring).
 
 **Neighbour search** (:func:`.hertz_kernels.rebuild`): balls binned in cells of side 2 r_max + skin
 by a counting sort, O(N); each ball tests the 3 x 3 cells around it. The all-pairs search stays as
-the reference (:func:`build_pairs_brute`, option ``neighbor_search = "brute"``).
+the reference (:func:`build_pairs_brute`, option ``neighbor_search = "brute"``). On threads, each
+pass runs over ball (or pair) ranges and gives the serial result (the ``*_split`` functions; every
+parallel loop calls a compiled function for its body, see :func:`copy_pairs_split`).
 
 **Numbering.** The kernels work in their own ball numbering, which :func:`.hertz_kernels.rebuild`
 renumbers in cell order (row-major bins) at every ``sort_every``-th rebuild, so that neighbours in
@@ -21,7 +23,10 @@ from collections import namedtuple
 
 import numpy as np
 
+from numba import prange
+
 from .compiled import jit as _jit
+from .compiled import jit_parallel as _jit_parallel
 from .compiled import body_from_lab, surface_contact
 
 #: half neighbour list (Verlet list with a skin): pairs i < j in rows sorted by j, ``start``
@@ -106,6 +111,42 @@ def _sort_row(nb_j, a, b):
 
 
 @_jit
+def cell_order(x, r, members, xs, rs, lo, hi):
+    """xs[q] (N, 2), rs[q]: position [m] and radius [m] of ball members[q], q in lo..hi-1: the
+    candidates of a search in the order it reads them (in a row, instead of scattered; 1.07x)."""
+    for q in range(lo, hi):
+        j = members[q]
+        xs[q, 0], xs[q, 1], rs[q] = x[j, 0], x[j, 1], r[j]
+
+
+@_jit
+def pair_rows(x, r, skin, cid, cstart, members, ncx, xs, rs, lo, hi, nb_start, nb_j, count, end):
+    """The rows of balls lo..hi-1 of the half list (pairs i < j closer than r_i + r_j + skin, from
+    the bins of :func:`bin_balls` and :func:`cell_order`'s copy), each sorted by j, written into
+    nb_j from ``count`` on while below ``end``; nb_start[i] = where row i starts. Returns the count
+    after them (beyond ``end``: they did not fit, and the rows are not valid).
+
+    A candidate is stored whether it is a pair or not and the count moves on only for a pair: no
+    branch on the test, whose outcome is a coin toss (1.24x faster than branching on it)."""
+    for i in range(lo, hi):
+        nb_start[i] = count
+        row0 = count
+        xi, yi, ri = x[i, 0], x[i, 1], r[i]
+        for dy in range(-1, 2):
+            row = cid[i] + dy * ncx
+            for q in range(cstart[row - 1], cstart[row + 2]):  # three cells of a row are contiguous
+                j = members[q]
+                ddx = xs[q, 0] - xi
+                ddy = xs[q, 1] - yi
+                cut = ri + rs[q] + skin
+                if count < end:
+                    nb_j[count] = j
+                count += (j > i) & (ddx * ddx + ddy * ddy < cut * cut)
+        _sort_row(nb_j, row0, min(count, end))
+    return count
+
+
+@_jit
 def build_pairs_binned(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j):
     """Half neighbour list from the bins of :func:`bin_balls`: pairs i < j closer than
     r_i + r_j + skin, each row sorted by j (so that history can be carried over by a merge).
@@ -114,29 +155,63 @@ def build_pairs_binned(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j):
     ``nb_j`` is too small (nothing else is valid then).
     """
     n = x.shape[0]
-    cap = nb_j.shape[0]
-    count = 0
-    for i in range(n):
-        nb_start[i] = count
-        xi, yi, ri = x[i, 0], x[i, 1], r[i]
-        for dy in range(-1, 2):
-            row = cid[i] + dy * ncx
-            for q in range(cstart[row - 1], cstart[row + 2]):  # three cells of a row are contiguous
-                j = members[q]
-                if j <= i:
-                    continue
-                ddx = x[j, 0] - xi
-                ddy = x[j, 1] - yi
-                cut = ri + r[j] + skin
-                if ddx * ddx + ddy * ddy < cut * cut:
-                    if count < cap:
-                        nb_j[count] = j
-                    count += 1
-        _sort_row(nb_j, nb_start[i], min(count, cap))
+    xs, rs = np.empty((n, 2)), np.empty(n)
+    cell_order(x, r, members, xs, rs, 0, n)
+    count = pair_rows(x, r, skin, cid, cstart, members, ncx, xs, rs, 0, n, nb_start, nb_j, 0, nb_j.shape[0])
     nb_start[n] = count
-    if count > cap:
+    if count > nb_j.shape[0]:
         return -count
     return count
+
+
+def _build_pairs_split(x, r, skin, cid, cstart, members, ncx, nb_start, nb_j, old_start, nch):
+    """:func:`build_pairs_binned` on ``nch`` threads, the same list: chunk c (balls c N / nch ..
+    (c + 1) N / nch - 1) writes its rows into its own region of a scratch list, sized by the
+    chunk's share of the old list ``old_start`` (in the same numbering) plus an equal share of the
+    room left, and the regions are then copied into place. Returns (whether every chunk's rows
+    fitted its region, the count or -needed as build_pairs_binned); if they did not, nothing is
+    valid and the caller builds serially."""
+    n = x.shape[0]
+    cap = nb_j.shape[0]
+    bounds = np.empty(nch + 1, np.int64)
+    for c in range(nch + 1):
+        bounds[c] = c * n // nch
+    room = max(cap - old_start[n], 0) // nch
+    region = np.empty(nch + 1, np.int64)
+    region[0] = 0
+    for c in range(nch):
+        region[c + 1] = region[c] + old_start[bounds[c + 1]] - old_start[bounds[c]] + room
+    xs, rs, tmp, ends = np.empty((n, 2)), np.empty(n), np.empty(region[nch], np.int64), np.empty(nch, np.int64)
+    for c in prange(nch):
+        cell_order(x, r, members, xs, rs, bounds[c], bounds[c + 1])
+    for c in prange(nch):
+        ends[c] = pair_rows(x, r, skin, cid, cstart, members, ncx, xs, rs, bounds[c], bounds[c + 1], nb_start, tmp,
+                            region[c], region[c + 1])
+    offset = np.zeros(nch + 1, np.int64)
+    for c in range(nch):
+        if ends[c] > region[c + 1]:
+            return False, 0
+        offset[c + 1] = offset[c] + ends[c] - region[c]
+    count = offset[nch]
+    if count > cap:
+        return True, -count
+    for c in prange(nch):
+        _move_rows(nb_start, nb_j, tmp, bounds[c], bounds[c + 1], region[c], ends[c], offset[c])
+    nb_start[n] = count
+    return True, count
+
+
+@_jit
+def _move_rows(nb_start, nb_j, tmp, lo, hi, first, end, to):
+    """Rows of balls lo..hi-1, tmp[first:end], to nb_j from ``to`` on, their starts with them."""
+    shift = to - first
+    for i in range(lo, hi):
+        nb_start[i] += shift
+    nb_j[to:to + end - first] = tmp[first:end]
+
+
+build_pairs_split = _jit_parallel(_build_pairs_split)
+build_pairs_split_serial = _jit(_build_pairs_split)  # the same source, prange as range (tests)
 
 
 @_jit
@@ -170,10 +245,10 @@ def build_pairs_brute(x, r, skin, nb_start, nb_j):
 
 
 @_jit
-def carry_history(old, new):
-    """Copy each surviving pair's history from the Pairs ``old`` to ``new`` (rows sorted by j)."""
-    n = new.start.shape[0] - 1
-    for i in range(n):
+def carry_rows(old, new, lo, hi):
+    """Copy each surviving pair's history from the Pairs ``old`` to ``new`` (rows sorted by j),
+    rows lo..hi-1."""
+    for i in range(lo, hi):
         p, pe = old.start[i], old.start[i + 1]
         for q in range(new.start[i], new.start[i + 1]):
             j = new.j[q]
@@ -186,13 +261,43 @@ def carry_history(old, new):
 
 
 @_jit
+def carry_history(old, new):
+    """Copy each surviving pair's history from the Pairs ``old`` to ``new`` (rows sorted by j)."""
+    carry_rows(old, new, 0, new.start.shape[0] - 1)
+
+
+@_jit_parallel
+def carry_history_split(old, new, nch):
+    """:func:`carry_history` on ``nch`` threads (rows are independent: the same result)."""
+    n = new.start.shape[0] - 1
+    for c in prange(nch):
+        carry_rows(old, new, c * n // nch, (c + 1) * n // nch)
+
+
+@_jit
+def copy_range(src, dst, lo, hi):
+    """Pairs lo..hi-1 of the Pairs src into dst (j, h, on)."""
+    dst.j[lo:hi] = src.j[lo:hi]
+    dst.h[lo:hi, :] = src.h[lo:hi, :]
+    dst.on[lo:hi] = src.on[lo:hi]
+
+
+@_jit
 def copy_pairs(src, dst):
     """dst := src (the listed pairs only)."""
+    dst.start[:] = src.start
+    copy_range(src, dst, 0, src.start[src.start.shape[0] - 1])
+
+
+@_jit_parallel
+def copy_pairs_split(src, dst, nch):
+    """:func:`copy_pairs` on ``nch`` threads. (Every parallel loop here calls a compiled function
+    for its body: numba's parallel pass turned a slice store into a namedtuple's array, written in
+    the loop itself, into a store into a copy.)"""
     count = src.start[src.start.shape[0] - 1]
     dst.start[:] = src.start
-    dst.j[:count] = src.j[:count]
-    dst.h[:count, :] = src.h[:count, :]
-    dst.on[:count] = src.on[:count]
+    for c in prange(nch):
+        copy_range(src, dst, c * count // nch, (c + 1) * count // nch)
 
 
 @_jit
@@ -256,11 +361,8 @@ def renumber(perm, b, s, nbr, walls):
 
 
 @_jit
-def build_walls(xb, r, skin, walls):
-    """Per ball, the surfaces within reach (distance < r + skin, body frame), history carried
-    over by surface id. Returns False, leaving that ball and those after it as they were, if a ball
-    has more candidates than ``walls.s`` has columns (a retry with more columns gives the same)."""
-    n = xb.shape[0]
+def wall_rows(xb, r, skin, walls, lo, hi):
+    """:func:`build_walls` for balls lo..hi-1; False at the first ball with too many candidates."""
     kw = walls.s.shape[1]
     seg, conc, conv = walls.seg, walls.conc, walls.conv
     ns = seg.shape[0] + conc.shape[0] + conv.shape[0]
@@ -268,7 +370,7 @@ def build_walls(xb, r, skin, walls):
     nh = walls.h.shape[1]
     new_h = np.empty((kw, nh))
     new_on = np.empty(kw, np.uint8)
-    for i in range(n):
+    for i in range(lo, hi):
         c = 0
         for s in range(ns):
             d, _, _, _ = surface_contact(xb[i, 0], xb[i, 1], s, seg, conc, conv)
@@ -293,6 +395,26 @@ def build_walls(xb, r, skin, walls):
             walls.on[i, q] = new_on[q]
         walls.n[i] = c
     return True
+
+
+@_jit
+def build_walls(xb, r, skin, walls):
+    """Per ball, the surfaces within reach (distance < r + skin, body frame), history carried
+    over by surface id. Returns False, leaving that ball and those after it as they were, if a ball
+    has more candidates than ``walls.s`` has columns (a retry with more columns gives the same)."""
+    return wall_rows(xb, r, skin, walls, 0, xb.shape[0])
+
+
+@_jit_parallel
+def build_walls_split(xb, r, skin, walls, nch):
+    """:func:`build_walls` on ``nch`` threads. On False, the balls of other chunks may have their
+    new candidates already; a retry gives the same all the same (a ball's new list, history
+    carried from itself by surface id, is its list again)."""
+    n = xb.shape[0]
+    fits = np.ones(nch, np.bool_)
+    for c in prange(nch):
+        fits[c] = wall_rows(xb, r, skin, walls, c * n // nch, (c + 1) * n // nch)
+    return fits.all()
 
 
 @_jit
