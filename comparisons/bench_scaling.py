@@ -3,6 +3,7 @@
     python comparisons/bench_scaling.py                                # N = 2000, 8000; 1 and 2 threads
     python comparisons/bench_scaling.py --n 2000 20000 100000 --threads 1 --out bench_scaling_large.txt
     python comparisons/bench_scaling.py --n 2000 8000 --threads 1 2 --rounds 5 --plot bench_scaling.png
+    python comparisons/bench_scaling.py --n 2000 100000 --threads 2 --rebuild   # a rebuild's passes, 1 and 2 threads
 
 The drum is the LAMMPS anchor deck's (``comparisons/lammps``, as ``bench_vs_lammps.py``: R = r
 sqrt(N / (0.35 x 0.82)), balls of radius 1.9-2.1 mm, E 1e7 Pa, e 0.8, mu 0.5, Froude 0.05, time
@@ -110,6 +111,67 @@ def _med(values) -> tuple[float, float, float]:
     return statistics.median(values), min(values), max(values)
 
 
+def rebuild_breakdown(beds: dict, threads: int, reps: int = 7) -> str:
+    """Each pass of a neighbour-list rebuild (hertz_kernels.rebuild) timed serially and on
+    ``threads`` threads, in this process, on each bed after 200 steps of the drum turning: wall ms,
+    median (range) over ``reps`` calls taken in turn (serial, threaded, serial, ...)."""
+    from drumsim.backends import hertz_kernels as k
+    from drumsim.backends import neighbour_kernels as nk
+    from drumsim.backends.hertz import HertzBackend
+
+    out = [f"# python comparisons/bench_scaling.py {' '.join(sys.argv[1:])}",
+           f"# {time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores ({deck._cpu_model()}), load average "
+           f"before {deck.load()}; drumsim {deck._commit()}",
+           f"# rebuild passes, serial against {threads} threads, wall ms per call: median (range) of {reps}",
+           f"{'N':>7} {'pass':<22} {'serial':>20} {f'{threads} threads':>20} {'ratio':>7}"]
+    for n, bed_file in sorted(beds.items()):
+        got = np.load(bed_file)
+        bed = {key: got[key] for key in ("x", "v", "w", "radius", "density")}
+        balls = deck.deck_balls(bed, np.random.default_rng(0).permutation(n))
+        sim = HertzBackend(deck.deck_scene(float(got["R"]), n), balls, dt=deck.deck_dt(), options={"threads": threads})
+        sim.advance(sim.dt)
+        rebuilds0, t0 = int(sim.counters[0]), time.perf_counter()
+        sim.advance(sim.time + 200 * sim.dt)
+        step_ms = 1e3 * (time.perf_counter() - t0) / 200
+        every = 200 / max(1, int(sim.counters[0]) - rebuilds0)
+        b, s, nbr, pairs, walls = sim._balls(), sim._scratch, sim._neighbours(), sim._pairs(), sim._walls()
+        normal, fric = sim._normal(), sim._friction()
+        x, r = s.xt, b.r
+        cid, cstart, members, ncx = nk.bin_balls(x, nk._cut_off(r, nbr.skin), 4 * n + 64)
+        counters = sim.counters.copy()
+        counters[0] = 1  # not a renumbering rebuild
+        st, nbj = pairs.start.copy(), pairs.j.copy()
+        passes = {
+            "whole rebuild": (lambda: k.rebuild(b, s, nbr, pairs, walls, counters, normal, fric, None, 1),
+                              lambda: k.rebuild(b, s, nbr, pairs, walls, counters, normal, fric, True, threads)),
+            "copy of the old list": (lambda: nk.copy_pairs(pairs, nbr.spare),
+                                     lambda: nk.copy_pairs_split(pairs, nbr.spare, threads)),
+            "pair search": (lambda: nk.build_pairs_binned(x, r, nbr.skin, cid, cstart, members, ncx, st, nbj),
+                            lambda: nk.build_pairs_split(x, r, nbr.skin, cid, cstart, members, ncx, st, nbj,
+                                                         pairs.start, threads)),
+            "history carried over": (lambda: nk.carry_history(nbr.spare, pairs),
+                                     lambda: nk.carry_history_split(nbr.spare, pairs, threads)),
+            "pair constants": (lambda: k.pair_constants(b, normal, fric, pairs),
+                               lambda: k.pair_constants_split(b, normal, fric, pairs, threads)),
+            "wall candidates": (lambda: nk.build_walls(nbr.xb, r, nbr.skin, walls),
+                                lambda: nk.build_walls_split(nbr.xb, r, nbr.skin, walls, threads)),
+        }
+        for name, (one, many) in passes.items():
+            one(), many()  # compiled, warm
+            ts = {0: [], 1: []}
+            for _ in range(reps):
+                for key, f in ((0, one), (1, many)):
+                    c = time.perf_counter()
+                    f()
+                    ts[key].append(1e3 * (time.perf_counter() - c))
+            a, m = _med(ts[0]), _med(ts[1])
+            ratio = _med([x / y for x, y in zip(ts[0], ts[1])])
+            out.append(f"{n:>7} {name:<22} {a[0]:>8.3f} ({a[1]:.3f}-{a[2]:.3f}) {m[0]:>8.3f} ({m[1]:.3f}-{m[2]:.3f}) "
+                       f"{ratio[0]:>7.2f}")
+        out.append(f"{n:>7} a step: {step_ms:.3f} ms wall on {threads} threads, a rebuild every {every:.1f} steps")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, nargs="+", default=[2000, 8000], help="balls (the smallest is the reference)")
@@ -121,6 +183,8 @@ def main(argv=None) -> int:
     p.add_argument("--work", default=None, help="folder for the beds (default: a temporary one)")
     p.add_argument("--out", default=None, help="write the table here (.txt)")
     p.add_argument("--plot", default=None, help="write a plot here (.png)")
+    p.add_argument("--rebuild", action="store_true",
+                   help="instead: time each pass of a rebuild serially and on max(--threads) threads, in process")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--bed", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -134,6 +198,12 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     load_before = deck.load()
     beds = {n: settled_bed(work, n, args.settle)[0] for n in sorted(set(args.n))}
+    if args.rebuild:
+        text = rebuild_breakdown(beds, max(args.threads))
+        print(text)
+        if args.out:
+            Path(args.out).write_text(text + "\n")
+        return 0
     cases = [(n, th) for n in sorted(beds) for th in sorted(set(args.threads))]
     got: dict[tuple[int, int], list[dict]] = {c: [] for c in cases}
     for k in range(args.rounds):

@@ -10,8 +10,9 @@ implementations, the same rows bit for bit (tests/test_pymunk_backend.py).
   user data, at an offset checked against ``cpBodyGetUserData`` on every body of the space.
 
 Why the second. pymunk.batch makes about ten calls into the library an arbiter (the getters, and
-array pushes that test for growth each time): ~40 ns an arbiter, 24 us of a 420 us pymunk step at
-N = 500 (rolling); the direct read takes 5 us (``comparisons/bench_backends.py --breakdown``).
+array pushes that test for growth each time): ~35 ns an arbiter, 9.5 % of a pymunk step at N = 500
+(rolling); read in place, 5.2 % (``comparisons/bench_backends.py --breakdown``; in a loop on a
+settled bed of 500, 24 us against 5 to 9 us a read).
 
 What it re-derives from Chipmunk's getters (``cpArbiter.c``), for an arbiter that is not swapped:
 bodies (a, b); normal n; first contact = state FIRST_COLLISION; the contacts counted only while the
