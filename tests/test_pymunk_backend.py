@@ -295,6 +295,21 @@ def test_the_kernels_work_arrays_grown_mid_run_change_nothing():
     assert len(ia) > 0 and np.array_equal(ia.position, ib.position) and np.array_equal(ia.normal_speed, ib.normal_speed)
 
 
+def assert_the_same_run(a, b):
+    """Settle and run both adapters alike; the same balls, chamber work, torques and impacts to
+    the last bit. Returns their last frames."""
+    for sim in (a, b):
+        sim.settle(0.02)
+        sim.advance(0.03)
+    fa, fb = a.frame(), b.frame()
+    for key in ("positions", "velocities", "angles", "spins"):
+        assert np.array_equal(getattr(fa, key), getattr(fb, key)), key
+    assert fa.chamber_work == fb.chamber_work and np.array_equal(a._torque, b._torque)
+    ia, ib = a.take_impacts(), b.take_impacts()
+    assert len(ia) > 0 and np.array_equal(ia.position, ib.position) and np.array_equal(ia.normal_speed, ib.normal_speed)
+    return fa, fb
+
+
 @pytest.mark.parametrize("name", ["rolling", "wet_barrel", "free_parts"])
 def test_in_place_body_transfers_give_the_run_pymunk_batch_gives(name):
     """The adapter's reads and writes in place in Chipmunk's body structs (pymunk_bodies.DirectBodies)
@@ -303,18 +318,10 @@ def test_in_place_body_transfers_give_the_run_pymunk_batch_gives(name):
     scene = load_scene(name)
     direct, batch = build(scene), build(scene, options={"body_transfers": "batch"})
     assert direct.transfers.direct and not batch.transfers.direct
-    for sim in (direct, batch):
-        sim.settle(0.02)
-        sim.advance(0.03)
-    fa, fb = direct.frame(), batch.frame()
-    for key in ("positions", "velocities", "angles", "spins"):
-        assert np.array_equal(getattr(fa, key), getattr(fb, key)), key
-    assert fa.chamber_work == fb.chamber_work and np.array_equal(direct._torque, batch._torque)
+    fa, fb = assert_the_same_run(direct, batch)
     assert np.any(direct._torque != 0.0)  # rolling resistance did write torques
     if fa.parts is not None:
         assert np.array_equal(fa.parts.angles, fb.parts.angles)
-    ia, ib = direct.take_impacts(), batch.take_impacts()
-    assert len(ia) > 0 and np.array_equal(ia.position, ib.position)
     assert direct.meta()["body_transfers"].startswith("in place") and batch.meta()["body_transfers"] == "pymunk.batch"
 
 
@@ -372,16 +379,8 @@ def test_in_place_arbiter_reads_give_the_run_pymunk_batch_gives(name):
     scene = load_scene(name)
     direct, batch = build(scene), build(scene, options={"arbiter_reads": "batch"})
     assert direct.arbiters.direct and not batch.arbiters.direct
-    for sim in (direct, batch):
-        sim.settle(0.02)
-        sim.advance(0.03)
+    assert_the_same_run(direct, batch)
     assert direct.arbiters.direct and direct.arbiters.reason == ""
-    fa, fb = direct.frame(), batch.frame()
-    for key in ("positions", "velocities", "angles", "spins"):
-        assert np.array_equal(getattr(fa, key), getattr(fb, key)), key
-    assert fa.chamber_work == fb.chamber_work and np.array_equal(direct._torque, batch._torque)
-    ia, ib = direct.take_impacts(), batch.take_impacts()
-    assert len(ia) > 0 and np.array_equal(ia.position, ib.position) and np.array_equal(ia.normal_speed, ib.normal_speed)
     assert direct.meta()["arbiter_reads"].startswith("in place") and batch.meta()["arbiter_reads"] == "pymunk.batch"
 
 
