@@ -419,7 +419,9 @@ def test_in_place_arbiter_rows_are_pymunk_batchs_and_fall_back_where_they_could_
     assert pa.same_rows(wrong.read(), ref) and not wrong.direct and "differed" in wrong.reason
     assert pa.same_rows(wrong.read(), ref)
     assert not pa.arbiter_reads(space, bodies, fields | A.POINT_A_1).direct
-    monkeypatch.setattr(pa, "USER_DATA_BYTE", pa.USER_DATA_BYTE + 8)
+    from drumsim.backends import pymunk_bodies
+
+    monkeypatch.setattr(pymunk_bodies, "USER_DATA_BYTE", pymunk_bodies.USER_DATA_BYTE + 8)
     assert not pa.arbiter_reads(space, bodies, fields).direct
 
 

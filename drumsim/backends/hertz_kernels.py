@@ -231,13 +231,12 @@ def rebuild(b, s, nbr, pairs, walls, counters, normal, fric, threaded, nch):
     if threaded is None:
         carry_history(spare, pairs)
         pair_constants(b, normal, fric, pairs)
+        walls_fit = build_walls(nbr.xb, r, nbr.skin, walls)
     else:
         carry_history_split(spare, pairs, nch)
         pair_constants_split(b, normal, fric, pairs, nch)
-    if threaded is None:
-        if not build_walls(nbr.xb, r, nbr.skin, walls):
-            return WALLS_OVERFLOW
-    elif not build_walls_split(nbr.xb, r, nbr.skin, walls, nch):
+        walls_fit = build_walls_split(nbr.xb, r, nbr.skin, walls, nch)
+    if not walls_fit:
         return WALLS_OVERFLOW
     nbr.x_ref[:, :] = x
     nbr.xb_ref[:, :] = nbr.xb

@@ -7,7 +7,8 @@ implementations, the same rows bit for bit (tests/test_pymunk_backend.py).
   order) hands a compiled callback each arbiter's address; a compiled loop then reads the fields
   from the ``cpArbiter`` and ``cpContact`` structs, whose layouts pymunk publishes (its cffi
   declarations: the offsets come from ``ffi.offsetof``), and each body's id from its ``cpBody``'s
-  user data, at an offset checked against ``cpBodyGetUserData`` on every body of the space.
+  user data, at an offset (:data:`.pymunk_bodies.USER_DATA_BYTE`, with the rest of what drumsim
+  knows of cpBody) checked against ``cpBodyGetUserData`` on every body of the space.
 
 Why the second. pymunk.batch makes about ten calls into the library an arbiter (the getters, and
 array pushes that test for growth each time): ~35 ns an arbiter, 9.5 % of a pymunk step at N = 500
@@ -32,13 +33,11 @@ from numba import cfunc, types
 from numba import carray
 
 from .compiled import jit
+from . import pymunk_bodies
 from .pymunk_memory import _load, _load_int8, _load_int32, _load_word
 
 #: the fields DirectArbiters reads; any other asked for (the parts' contact points) -> pymunk.batch
 DIRECT_FIELDS = ("BODY_A_ID", "BODY_B_ID", "IS_FIRST_CONTACT", "NORMAL", "TOTAL_IMPULSE")
-#: cpBody's user data (pymunk's body id), bytes from the struct's start (Chipmunk 7, 64-bit);
-#: checked on every body before use
-USER_DATA_BYTE = 184
 #: reads of the run's space with arbiters that DirectArbiters also makes through pymunk.batch
 CHECKED_READS = 3
 _FIRST_COLLISION, _CACHED = 0, 3  # enum cpArbiterState
@@ -137,7 +136,8 @@ class DirectArbiters(BatchArbiters):
         arb = {f: ffi.offsetof("struct cpArbiter", f) for f in ("body_a", "body_b", "count", "contacts", "n",
                                                                  "swapped", "state")}
         self._offsets = np.array([*arb.values(), ffi.sizeof("struct cpContact"), ffi.offsetof("struct cpContact", "jnAcc"),
-                                  ffi.offsetof("struct cpContact", "jtAcc"), USER_DATA_BYTE], dtype=np.uint64)
+                                  ffi.offsetof("struct cpContact", "jtAcc"), pymunk_bodies.USER_DATA_BYTE],
+                                 dtype=np.uint64)
         names = [f.name for f in self.batch.ArbiterFields if f.name in DIRECT_FIELDS and f in fields]
         self._cols = np.array([self.column(n) if n in names else -1 for n in DIRECT_FIELDS], dtype=np.int64)
         self._each, self._space_c = lib.cpSpaceEachCachedArbiter, space._space
@@ -182,26 +182,6 @@ class DirectArbiters(BatchArbiters):
         return rows
 
 
-def user_data_verified(bodies) -> bool:
-    """Whether :data:`USER_DATA_BYTE` holds ``cpBodyGetUserData`` (pymunk's id) of every body."""
-    from pymunk._chipmunk_cffi import ffi, lib
-
-    from .pymunk_bodies import body_addresses
-
-    if not bodies:
-        return True
-    want = np.array([int(ffi.cast("uintptr_t", lib.cpBodyGetUserData(b._body))) for b in bodies], dtype=np.uint64)
-    return bool(np.array_equal(_user_data(body_addresses(bodies), np.uint64(USER_DATA_BYTE)), want))
-
-
-@jit
-def _user_data(addresses, offset):
-    out = np.empty_like(addresses)
-    for b in range(addresses.shape[0]):
-        out[b] = _load_word(addresses[b] + offset)
-    return out
-
-
 @functools.cache
 def probe_agrees() -> bool:
     """Whether DirectArbiters reads what pymunk.batch does on a small space with every case it
@@ -231,7 +211,7 @@ def probe_agrees() -> bool:
     fields = A.BODY_A_ID | A.BODY_B_ID | A.IS_FIRST_CONTACT | A.NORMAL | A.TOTAL_IMPULSE
     direct, batch = DirectArbiters(space, fields), BatchArbiters(space, fields)
     direct._checks = 0  # compared here instead
-    if not user_data_verified(bodies):
+    if not pymunk_bodies.user_data_verified(bodies):
         return False
     listed = []
     for step in range(3):
@@ -258,6 +238,6 @@ def arbiter_reads(space, bodies, fields, allow_direct: bool = True) -> BatchArbi
 
         other = [f.name for f in type(fields) if f in fields and f.name not in DIRECT_FIELDS]
         if (not other and ffi.sizeof("void *") == 8 and ffi.sizeof("cpBool") == 1
-                and ffi.sizeof("enum cpArbiterState") == 4 and user_data_verified(bodies) and probe_agrees()):
+                and ffi.sizeof("enum cpArbiterState") == 4 and pymunk_bodies.user_data_verified(bodies) and probe_agrees()):
             return DirectArbiters(space, fields)
     return BatchArbiters(space, fields)

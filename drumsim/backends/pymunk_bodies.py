@@ -29,6 +29,9 @@ import numpy as np
 #: function pointers, then m, m_inv, i, i_inv, cog, p, v, f, a, w, t, all cpFloat = double)
 WORD = {"mass": 2, "moment": 4, "position": 8, "velocity": 10, "force": 12, "angle": 14,
         "angular_velocity": 15, "torque": 16}
+#: cpBody's user data (pymunk's body id, a pointer-sized integer): byte offset from the struct's
+#: start (Chipmunk 7, 64-bit), read by pymunk_arbiters once :func:`user_data_verified`
+USER_DATA_BYTE = 184
 #: components of each field
 WIDTH = {"mass": 1, "moment": 1, "position": 2, "velocity": 2, "force": 2, "angle": 1, "angular_velocity": 1,
          "torque": 1}
@@ -184,6 +187,18 @@ def direct_access_verified(space, bodies) -> bool:
         if not np.array_equal(out[:, :-1], np.array([public(b)[:-1] for b in dynamic])):  # all but the torque
             return False
     return True
+
+
+def user_data_verified(bodies) -> bool:
+    """Whether :data:`USER_DATA_BYTE` holds ``cpBodyGetUserData`` (pymunk's id) of every body."""
+    from pymunk._chipmunk_cffi import ffi, lib
+
+    from . import pymunk_memory
+
+    if not bodies:
+        return True
+    want = np.array([int(ffi.cast("uintptr_t", lib.cpBodyGetUserData(b._body))) for b in bodies], dtype=np.uint64)
+    return bool(np.array_equal(pymunk_memory.gather_words(body_addresses(bodies), np.uint64(USER_DATA_BYTE)), want))
 
 
 def body_transfers(space, bodies, allow_direct: bool = True) -> BatchBodies:

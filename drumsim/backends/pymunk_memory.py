@@ -1,30 +1,40 @@
-"""Compiled reads and writes of doubles at raw addresses, for
-:class:`drumsim.backends.pymunk_bodies.DirectBodies` (which says why, and checks before any of this
-runs that the addresses and offsets are pymunk's)."""
+"""Compiled reads and writes at raw addresses, for :class:`drumsim.backends.pymunk_bodies.DirectBodies`
+and :class:`drumsim.backends.pymunk_arbiters.DirectArbiters` (which say why, and check before any
+of this runs that the addresses and offsets are pymunk's)."""
 from __future__ import annotations
 
 import numpy as np
+from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
 from .compiled import jit
 
 
-@intrinsic
-def _load(typingctx, address):
-    """The double at ``address`` (uint64)."""
-    from llvmlite import ir
+def _loader(result, ir_type, widen: str | None, doc: str):
+    """An intrinsic: the value of ``ir_type`` at an address (uint64), as numba's ``result``
+    (``widen``: 'sext' for a narrower signed integer)."""
 
-    def codegen(context, builder, signature, args):
-        return builder.load(builder.inttoptr(args[0], ir.DoubleType().as_pointer()))
+    def load(typingctx, address):
+        def codegen(context, builder, signature, args):
+            value = builder.load(builder.inttoptr(args[0], ir_type().as_pointer()))
+            return getattr(builder, widen)(value, ir.IntType(64)) if widen else value
 
-    return types.float64(types.uint64), codegen
+        return result(types.uint64), codegen
+
+    load.__doc__ = doc
+    return intrinsic(load)
+
+
+_load = _loader(types.float64, ir.DoubleType, None, "The double at the address.")
+_load_word = _loader(types.uint64, lambda: ir.IntType(64), None, "The 8-byte unsigned integer (or pointer) at the address.")
+_load_int32 = _loader(types.int64, lambda: ir.IntType(32), "sext", "The C int (an enum) at the address.")
+_load_int8 = _loader(types.int64, lambda: ir.IntType(8), "sext", "The one-byte cpBool at the address.")
 
 
 @intrinsic
 def _store(typingctx, address, value):
     """Store the double ``value`` at ``address`` (uint64)."""
-    from llvmlite import ir
 
     def codegen(context, builder, signature, args):
         builder.store(args[1], builder.inttoptr(args[0], ir.DoubleType().as_pointer()))
@@ -49,32 +59,10 @@ def scatter(addresses, words, values):
             _store(addresses[b] + np.uint64(8 * words[c]), values[b, c])
 
 
-@intrinsic
-def _load_word(typingctx, address):
-    """The 8-byte unsigned integer (or pointer) at ``address`` (uint64)."""
-    from llvmlite import ir
-
-    def codegen(context, builder, signature, args):
-        return builder.load(builder.inttoptr(args[0], ir.IntType(64).as_pointer()))
-
-    return types.uint64(types.uint64), codegen
-
-
-def _integer_load(bits: int, doc: str):
-    """An intrinsic: the signed integer of ``bits`` bits at an address (uint64), widened to int64."""
-
-    def load(typingctx, address):
-        from llvmlite import ir
-
-        def codegen(context, builder, signature, args):
-            value = builder.load(builder.inttoptr(args[0], ir.IntType(bits).as_pointer()))
-            return builder.sext(value, ir.IntType(64))
-
-        return types.int64(types.uint64), codegen
-
-    load.__doc__ = doc
-    return intrinsic(load)
-
-
-_load_int32 = _integer_load(32, "The C int (an enum) at the address.")
-_load_int8 = _integer_load(8, "The one-byte cpBool at the address.")
+@jit
+def gather_words(addresses, offset):
+    """The 8-byte word at byte ``offset`` of the struct at each of ``addresses`` (uint64)."""
+    out = np.empty_like(addresses)
+    for b in range(addresses.shape[0]):
+        out[b] = _load_word(addresses[b] + offset)
+    return out
